@@ -1,0 +1,179 @@
+"""Rotation conversions, vectorised over leading axes. Numpy only.
+
+Conventions: rotation matrices act on column vectors (v' = R v); quaternions are (w, x, y, z) like
+Blender's; axis-angle is a 3-vector whose norm is the angle in radians; 6D is the first two columns
+of the matrix, concatenated (TransPose's r6d: [R[:,0], R[:,1]]).
+"""
+import numpy as np
+
+_EPS = 1e-12
+
+
+def normalize(v, axis=-1):
+    v = np.asarray(v, dtype=np.float64)
+    n = np.linalg.norm(v, axis=axis, keepdims=True)
+    return v / np.maximum(n, _EPS)
+
+
+def quat_to_matrix(q):
+    q = normalize(q)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    m = np.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+    ], axis=-1)
+    return m.reshape(q.shape[:-1] + (3, 3))
+
+
+def matrix_to_quat(m):
+    """Shepperd's method; robust at 180°. Returns w >= 0."""
+    m = np.asarray(m, dtype=np.float64)
+    shape = m.shape[:-2]
+    m = m.reshape(-1, 3, 3)
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    cand = np.stack([tr, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=-1)
+    k = np.argmax(cand, axis=-1)
+    q = np.empty((m.shape[0], 4))
+    # case w largest
+    s = np.sqrt(np.maximum(1.0 + tr, _EPS)) * 2
+    qw = np.stack([0.25 * s, (m[:, 2, 1] - m[:, 1, 2]) / s, (m[:, 0, 2] - m[:, 2, 0]) / s,
+                   (m[:, 1, 0] - m[:, 0, 1]) / s], -1)
+    s = np.sqrt(np.maximum(1.0 + m[:, 0, 0] - m[:, 1, 1] - m[:, 2, 2], _EPS)) * 2
+    qx = np.stack([(m[:, 2, 1] - m[:, 1, 2]) / s, 0.25 * s, (m[:, 0, 1] + m[:, 1, 0]) / s,
+                   (m[:, 0, 2] + m[:, 2, 0]) / s], -1)
+    s = np.sqrt(np.maximum(1.0 + m[:, 1, 1] - m[:, 0, 0] - m[:, 2, 2], _EPS)) * 2
+    qy = np.stack([(m[:, 0, 2] - m[:, 2, 0]) / s, (m[:, 0, 1] + m[:, 1, 0]) / s, 0.25 * s,
+                   (m[:, 1, 2] + m[:, 2, 1]) / s], -1)
+    s = np.sqrt(np.maximum(1.0 + m[:, 2, 2] - m[:, 0, 0] - m[:, 1, 1], _EPS)) * 2
+    qz = np.stack([(m[:, 1, 0] - m[:, 0, 1]) / s, (m[:, 0, 2] + m[:, 2, 0]) / s,
+                   (m[:, 1, 2] + m[:, 2, 1]) / s, 0.25 * s], -1)
+    q = np.choose(k[:, None], [qw, qx, qy, qz])
+    q = normalize(q)
+    q = np.where(q[:, :1] < 0, -q, q)
+    return q.reshape(shape + (4,))
+
+
+def axis_angle_to_quat(aa):
+    aa = np.asarray(aa, dtype=np.float64)
+    angle = np.linalg.norm(aa, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    # sin(half)/angle with a Taylor fallback near zero
+    small = angle < 1e-8
+    k = np.where(small, 0.5 - angle ** 2 / 48.0, np.sin(half) / np.where(small, 1.0, angle))
+    return np.concatenate([np.cos(half), aa * k], axis=-1)
+
+
+def quat_to_axis_angle(q):
+    q = normalize(q)
+    q = np.where(q[..., :1] < 0, -q, q)
+    w = np.clip(q[..., :1], -1.0, 1.0)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, w)
+    small = s < 1e-8
+    k = np.where(small, 2.0 / np.maximum(w, _EPS), angle / np.where(small, 1.0, s))
+    return v * k
+
+
+def axis_angle_to_matrix(aa):
+    return quat_to_matrix(axis_angle_to_quat(aa))
+
+
+def matrix_to_axis_angle(m):
+    return quat_to_axis_angle(matrix_to_quat(m))
+
+
+def matrix_to_6d(m):
+    m = np.asarray(m, dtype=np.float64)
+    return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
+
+
+def sixd_to_matrix(d6):
+    """Gram-Schmidt: columns b1, b2, b3 = b1 x b2."""
+    d6 = np.asarray(d6, dtype=np.float64)
+    a1, a2 = d6[..., :3], d6[..., 3:]
+    b1 = normalize(a1)
+    b2 = normalize(a2 - np.sum(b1 * a2, axis=-1, keepdims=True) * b1)
+    b3 = np.cross(b1, b2)
+    return np.stack([b1, b2, b3], axis=-1)
+
+
+def quat_multiply(a, b):
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ], axis=-1)
+
+
+def quat_conjugate(q):
+    q = np.asarray(q, dtype=np.float64)
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def slerp(q0, q1, t):
+    """Spherical interpolation between unit quaternions (broadcasts); takes the short path."""
+    q0 = normalize(q0)
+    q1 = normalize(q1)
+    t = np.asarray(t, dtype=np.float64)[..., None] if np.ndim(t) else np.float64(t)
+    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(dot < 0, -q1, q1)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin_t = np.sin(theta)
+    linear = sin_t < 1e-6
+    safe = np.where(linear, 1.0, sin_t)
+    w0 = np.where(linear, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    w1 = np.where(linear, t, np.sin(t * theta) / safe)
+    return normalize(w0 * q0 + w1 * q1)
+
+
+def geodesic_angle(r1, r2):
+    """Angle in radians of R1^T R2 for rotation matrices (...,3,3)."""
+    r1 = np.asarray(r1, dtype=np.float64)
+    r2 = np.asarray(r2, dtype=np.float64)
+    rel = np.swapaxes(r1, -1, -2) @ r2
+    return np.linalg.norm(matrix_to_axis_angle(rel), axis=-1)
+
+
+def euler_to_matrix(angles, order):
+    """Intrinsic rotations in the given axis order, e.g. 'ZXY' (BVH channel order), radians.
+
+    R = R_order[0](a0) @ R_order[1](a1) @ R_order[2](a2).
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    out = None
+    for i, ax in enumerate(order.upper()):
+        r = axis_rotation(ax, angles[..., i])
+        out = r if out is None else out @ r
+    return out
+
+
+def axis_rotation(axis, angle):
+    angle = np.asarray(angle, dtype=np.float64)
+    c, s = np.cos(angle), np.sin(angle)
+    o, z = np.ones_like(angle), np.zeros_like(angle)
+    if axis == "X":
+        m = [o, z, z, z, c, -s, z, s, c]
+    elif axis == "Y":
+        m = [c, z, s, z, o, z, -s, z, c]
+    elif axis == "Z":
+        m = [c, -s, z, s, c, z, z, z, o]
+    else:
+        raise ValueError(f"unknown axis {axis!r}")
+    return np.stack(m, axis=-1).reshape(angle.shape + (3, 3))
+
+
+def orthonormalize(m):
+    """Nearest rotation matrix (SVD), for accumulated drift or noisy input."""
+    m = np.asarray(m, dtype=np.float64)
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    u[..., :, -1] *= d[..., None]
+    return u @ vt
