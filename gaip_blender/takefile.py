@@ -1,0 +1,404 @@
+"""The take file (.gtake): raw six-IMU recordings, optionally with ground truth. Format: docs/take-format.md.
+
+A length-prefixed JSON header, then fixed-size little-endian records, each ending in a CRC-32.
+Frame records carry one frame; JSON records (calibration updates, metadata) span as many records as
+they need; an end record marks a clean close. Appends reach the OS at once (a killed process loses
+nothing it appended); the file is fsynced at least every `fsync_interval` seconds.
+"""
+import json
+import os
+import threading
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+MAGIC = b"GTAKE\r\n\x1a"
+VERSION = 1
+EXTENSION = ".gtake"
+_PREFIX = len(MAGIC) + 8  # magic, u32 version, u32 header length
+
+TAG_FRAME = int.from_bytes(b"FRM1", "little")
+TAG_JSON = int.from_bytes(b"JSN1", "little")
+TAG_END = int.from_bytes(b"END1", "little")
+JSON_KINDS = {1: "calibration", 2: "metadata"}
+_KIND_IDS = {v: k for k, v in JSON_KINDS.items()}
+_JSON_HEAD = 20  # tag, seq, kind, part(u16), nparts(u16), nbytes
+MAX_HEADER = 16 << 20
+
+
+def frame_fields(n_sensors, ground_truth):
+    """Record layout as [name, numpy dtype string, shape]; stored in the header so files self-describe."""
+    pad = (-n_sensors) % 4
+    out = [["tag", "<u4", []], ["seq", "<u4", []], ["t", "<f8", []],
+           ["quat", "<f4", [n_sensors, 4]], ["acc", "<f4", [n_sensors, 3]], ["valid", "u1", [n_sensors]]]
+    if pad:
+        out.append(["pad", "u1", [pad]])
+    if ground_truth:
+        out += [["gt_pose", "<f4", [24, 3, 3]], ["gt_trans", "<f4", [3]]]
+    out.append(["crc", "<u4", []])
+    return out
+
+
+def _dtype(fields_):
+    return np.dtype([(n, t, tuple(s)) for n, t, s in fields_])
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def _dumps(obj):
+    return json.dumps(obj, default=_json_default, separators=(",", ":")).encode("utf-8")
+
+
+def identity_calibration(n_sensors):
+    """Calibration of synthesised takes: raw orientations already are model-frame bone orientations."""
+    return {"method": "identity", "R_GI": np.eye(3).tolist(),
+            "R_BS": [np.eye(3).tolist()] * n_sensors, "acc_offset": [[0.0, 0.0, 0.0]] * n_sensors}
+
+
+class TakeWriter:
+    """Append frames to a new take file. One thread appends; update_calibration may come from another.
+
+    TakeWriter(path, fps, sensor_labels, calibration=None, metadata=None, ground_truth=False,
+    fsync_interval=0.5, overwrite=False). Refuses to replace an existing file unless overwrite=True.
+    """
+
+    def __init__(self, path, fps, sensor_labels, calibration=None, metadata=None, ground_truth=False,
+                 fsync_interval=0.5, overwrite=False):
+        self.path = Path(path)
+        self.fps = float(fps)
+        self.sensor_labels = [str(s) for s in sensor_labels]
+        if not self.sensor_labels or not np.isfinite(self.fps) or self.fps <= 0:
+            raise InputError("a take needs at least one sensor and a positive fps", path=self.path)
+        self.n_sensors = len(self.sensor_labels)
+        self.ground_truth = bool(ground_truth)
+        self._fields = frame_fields(self.n_sensors, self.ground_truth)
+        self._dtype = _dtype(self._fields)
+        self.record_size = self._dtype.itemsize
+        header = {
+            "format": "gaip-take", "version": VERSION, "fps": self.fps,
+            "sensor_labels": self.sensor_labels,
+            "units": {"t": "s since take start", "quat": "unit quaternion w,x,y,z",
+                      "acc": "m/s^2", "gt_trans": "m"},
+            "frames": {
+                "quat": "raw sensor orientation: sensor frame -> the sensor's world frame",
+                "acc": "raw free acceleration (gravity removed) in the sensor's world frame",
+                "gt_pose": "SMPL local joint rotations (24,3,3), column vectors",
+                "gt_trans": "SMPL root translation; pelvis = rest pelvis offset + gt_trans",
+                "model": "SMPL: +x subject's left, +y up, +z forward",
+            },
+            "calibration": calibration, "metadata": dict(metadata or {}),
+            "ground_truth": self.ground_truth, "record_size": self.record_size,
+            "record_fields": self._fields,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+        head = _dumps(header)
+        flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL) | getattr(os, "O_BINARY", 0)
+        try:
+            self._fd = os.open(self.path, flags, 0o644)
+        except FileExistsError:
+            raise InputError("take file already exists; not overwriting it", path=self.path) from None
+        except OSError as exc:
+            raise InputError(f"cannot create take file: {exc.strerror}", path=self.path) from None
+        self._lock = threading.Lock()
+        self._seq = 0
+        self.frames = 0
+        self._closed = False
+        self._dirty = False
+        self._write(MAGIC + np.array([VERSION, len(head)], "<u4").tobytes() + head
+                    + np.array([zlib.crc32(head)], "<u4").tobytes())
+        os.fsync(self._fd)
+        self._stop = threading.Event()
+        self._syncer = None
+        if fsync_interval:
+            self._syncer = threading.Thread(target=self._sync_loop, args=(float(fsync_interval),),
+                                            name="gtake-fsync", daemon=True)
+            self._syncer.start()
+
+    # -- internals
+    def _write(self, data):
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+        self._dirty = True
+
+    def _sync_loop(self, interval):
+        while not self._stop.wait(interval):
+            if self._dirty:
+                self._dirty = False
+                try:
+                    os.fsync(self._fd)
+                except OSError:
+                    pass  # reported by the next write or close
+
+    def _seal(self, rec):
+        """Fill seq and CRC of a structured record array in place; returns its bytes."""
+        rec["seq"] = np.arange(self._seq, self._seq + len(rec), dtype=np.uint32)
+        self._seq += len(rec)
+        raw = rec.view(np.uint8).reshape(len(rec), self.record_size)
+        crc = np.fromiter((zlib.crc32(row) for row in raw[:, :-4]), dtype="<u4", count=len(rec))
+        rec["crc"] = crc
+        return rec.tobytes()
+
+    def _check_open(self):
+        if self._closed:
+            raise InputError("take file is closed", path=self.path)
+
+    # -- public
+    def append(self, t, quat, acc, valid=None, gt_pose=None, gt_trans=None):
+        """One frame: quat (S,4) wxyz, acc (S,3), valid (S,) bool (default all True)."""
+        self.append_many(np.asarray([t], dtype=np.float64), np.asarray(quat)[None], np.asarray(acc)[None],
+                         None if valid is None else np.asarray(valid)[None],
+                         None if gt_pose is None else np.asarray(gt_pose)[None],
+                         None if gt_trans is None else np.asarray(gt_trans)[None])
+
+    def append_many(self, t, quat, acc, valid=None, gt_pose=None, gt_trans=None, chunk=8192):
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        T, S = len(t), self.n_sensors
+        want = {"quat": (T, S, 4), "acc": (T, S, 3), "valid": (T, S), "gt_pose": (T, 24, 3, 3), "gt_trans": (T, 3)}
+        arrays = {"quat": quat, "acc": acc, "valid": valid, "gt_pose": gt_pose, "gt_trans": gt_trans}
+        if self.ground_truth != (gt_pose is not None) or self.ground_truth != (gt_trans is not None):
+            raise InputError("this take was opened with ground_truth=%s" % self.ground_truth,
+                             path=self.path, field="gt_pose")
+        for name, arr in arrays.items():
+            if arr is not None and np.shape(arr) != want[name]:
+                raise InputError(f"expected shape {want[name]}, got {np.shape(arr)}", path=self.path, field=name)
+        rec = np.zeros(T, self._dtype)
+        rec["tag"] = TAG_FRAME
+        rec["t"] = t
+        rec["quat"] = quat
+        rec["acc"] = acc
+        rec["valid"] = 1 if valid is None else np.asarray(valid, dtype=bool)
+        if self.ground_truth:
+            rec["gt_pose"] = gt_pose
+            rec["gt_trans"] = gt_trans
+        with self._lock:
+            self._check_open()
+            for i in range(0, T, chunk):
+                self._write(self._seal(rec[i:i + chunk]))
+            self.frames += T
+
+    def _append_json(self, kind, obj):
+        payload = _dumps(obj)
+        room = self.record_size - _JSON_HEAD - 4
+        parts = [payload[i:i + room] for i in range(0, len(payload), room)] or [b""]
+        if len(parts) > 0xFFFF:
+            raise InputError("JSON block too large for this take's record size", path=self.path, field=kind)
+        buf = np.zeros((len(parts), self.record_size), np.uint8)
+        for k, part in enumerate(parts):
+            buf[k, :_JSON_HEAD] = np.frombuffer(
+                np.array([TAG_JSON, 0, _KIND_IDS[kind]], "<u4").tobytes()
+                + np.array([k, len(parts)], "<u2").tobytes() + np.array([len(part)], "<u4").tobytes(), np.uint8)
+            buf[k, _JSON_HEAD:_JSON_HEAD + len(part)] = np.frombuffer(part, np.uint8)
+        with self._lock:
+            self._check_open()
+            self._write(self._seal(buf.view(self._dtype).reshape(-1)))
+
+    def update_calibration(self, calibration):
+        """Calibration in force from the next appended frame on (dict, JSON-serialisable, numpy ok)."""
+        self._append_json("calibration", calibration)
+
+    def add_metadata(self, metadata):
+        """Merged over the header's metadata when read."""
+        self._append_json("metadata", dict(metadata))
+
+    def flush(self):
+        with self._lock:
+            if not self._closed:
+                os.fsync(self._fd)
+                self._dirty = False
+
+    def close(self):
+        with self._lock:
+            if self._closed:
+                return
+            end = np.zeros(1, self._dtype)
+            end.view(np.uint8)[:12] = np.frombuffer(np.array([TAG_END, 0, self.frames], "<u4").tobytes(), np.uint8)
+            self._write(self._seal(end))
+            self._closed = True
+        self._stop.set()
+        if self._syncer is not None:
+            self._syncer.join()
+        os.fsync(self._fd)
+        os.close(self._fd)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+@dataclass
+class Take:
+    path: Path
+    fps: float
+    sensor_labels: list
+    timestamps: np.ndarray          # (T,) float64 seconds
+    quat: np.ndarray                # (T,S,4) float32 raw wxyz
+    acc: np.ndarray                 # (T,S,3) float32 raw free acceleration m/s^2
+    valid: np.ndarray               # (T,S) bool
+    calibration: dict = None        # the latest calibration (header's, or the last update)
+    metadata: dict = field(default_factory=dict)
+    gt_pose: np.ndarray = None      # (T,24,3,3) float32 or None
+    gt_trans: np.ndarray = None     # (T,3) float32 or None
+    header: dict = field(default_factory=dict)
+    calibrations: list = field(default_factory=list)  # [(first frame, dict)] in file order
+    complete: bool = False          # closed cleanly (end record present)
+    recovered_bytes: int = 0        # bytes of a damaged/partial tail that were dropped
+    damaged_records: int = 0        # records with a bad CRC before the tail, dropped
+
+    def __len__(self):
+        return len(self.timestamps)
+
+
+def _read_header(buf, path):
+    if len(buf) < _PREFIX:
+        if MAGIC.startswith(bytes(buf[:len(MAGIC)])) and len(buf) > 0:
+            raise InputError(f"truncated take file ({len(buf)} bytes, header incomplete)", path=path)
+        raise InputError("not a GAIP take file (too short)", path=path)
+    if bytes(buf[:len(MAGIC)]) != MAGIC:
+        raise InputError("not a GAIP take file (bad magic)", path=path)
+    version, hlen = np.frombuffer(buf, "<u4", 2, len(MAGIC))
+    if version != VERSION:
+        raise InputError(f"unsupported take format version {int(version)} (this build reads {VERSION})",
+                         path=path, field="version")
+    if hlen > MAX_HEADER:
+        raise InputError(f"header length {int(hlen)} is implausible", path=path, field="header")
+    end = _PREFIX + int(hlen)
+    if len(buf) < end + 4:
+        raise InputError(f"truncated take file (header needs {end + 4} bytes, file has {len(buf)})", path=path)
+    head = bytes(buf[_PREFIX:end])
+    if zlib.crc32(head) != int(np.frombuffer(buf, "<u4", 1, end)[0]):
+        raise InputError("take header is corrupt (CRC mismatch)", path=path, field="header")
+    try:
+        header = json.loads(head.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"take header is not valid JSON: {exc}", path=path, field="header") from None
+    for key in ("fps", "sensor_labels", "record_size", "record_fields"):
+        if key not in header:
+            raise InputError("take header lacks a required key", path=path, field=key)
+    try:
+        dt = _dtype(header["record_fields"])
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"bad record layout: {exc}", path=path, field="record_fields") from None
+    S = len(header["sensor_labels"])
+    need = {"tag": (), "seq": (), "t": (), "quat": (S, 4), "acc": (S, 3), "valid": (S,), "crc": ()}
+    for name, shape in need.items():
+        if name not in dt.names or dt[name].shape != shape:
+            raise InputError(f"record layout lacks {name} {shape}", path=path, field="record_fields")
+    if dt.itemsize != header["record_size"] or dt.fields["crc"][1] != dt.itemsize - 4 or dt.fields["tag"][1] != 0:
+        raise InputError("record layout does not match record_size", path=path, field="record_size")
+    return header, dt, end + 4
+
+
+def read_take(path, strict=False):
+    """Read a .gtake into numpy. A damaged tail is dropped (take.recovered_bytes); bad records before it
+    are dropped and counted (take.damaged_records) or, with strict=True, raise InputError."""
+    path = Path(path)
+    try:
+        buf = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read take file: {exc.strerror}", path=path) from None
+    header, dt, start = _read_header(buf, path)
+    R = dt.itemsize
+    n = (len(buf) - start) // R
+    raw = np.frombuffer(buf, np.uint8, n * R, start).reshape(n, R)
+    crc = np.frombuffer(buf, dt, n, start)["crc"]
+    ok = np.fromiter((zlib.crc32(row) for row in raw[:, :-4]), dtype=np.uint32, count=n) == crc
+    last_good = int(np.flatnonzero(ok)[-1]) if ok.any() else -1
+    recovered = len(buf) - start - (last_good + 1) * R
+    bad_inside = np.flatnonzero(~ok[:last_good + 1])
+    if strict and (len(bad_inside) or recovered):
+        where = int(bad_inside[0]) if len(bad_inside) else last_good + 1
+        raise InputError("damaged record (CRC mismatch or truncated)", path=path, field=f"record {where}")
+    rec = np.frombuffer(buf, dt, last_good + 1, start)
+    tags = rec["tag"]
+    good = ok[:last_good + 1]
+    is_frame = good & (tags == TAG_FRAME)
+    frames = rec[is_frame]
+    take = Take(path=path, fps=float(header["fps"]), sensor_labels=list(header["sensor_labels"]),
+                timestamps=frames["t"].astype(np.float64), quat=frames["quat"], acc=frames["acc"],
+                valid=frames["valid"].astype(bool), calibration=header.get("calibration"),
+                metadata=dict(header.get("metadata") or {}), header=header,
+                recovered_bytes=int(recovered), damaged_records=len(bad_inside))
+    if header.get("ground_truth") and "gt_pose" in dt.names:
+        take.gt_pose, take.gt_trans = frames["gt_pose"], frames["gt_trans"]
+    if take.calibration is not None:
+        take.calibrations.append((0, take.calibration))
+    _apply_json_records(take, raw[:last_good + 1], tags, good, np.cumsum(is_frame), path)
+    take.complete = bool(np.any(good & (tags == TAG_END)))
+    return take
+
+
+def _apply_json_records(take, raw, tags, good, frames_so_far, path):
+    idx = np.flatnonzero(good & (tags == TAG_JSON))
+    parts, expect = [], None
+    for i in idx:
+        r = raw[i]
+        kind, (part, nparts), nbytes = (int(np.frombuffer(r, "<u4", 1, 8)[0]),
+                                        np.frombuffer(r, "<u2", 2, 12), int(np.frombuffer(r, "<u4", 1, 16)[0]))
+        if part == 0:
+            parts, expect = [], (kind, int(nparts))
+        if expect is None or expect != (kind, int(nparts)) or part != len(parts):
+            take.damaged_records += 1  # a piece of a JSON block whose other pieces were lost
+            parts, expect = [], None
+            continue
+        parts.append(bytes(r[_JSON_HEAD:_JSON_HEAD + nbytes]))
+        if len(parts) == nparts:
+            try:
+                obj = json.loads(b"".join(parts).decode("utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError):
+                raise InputError("JSON record is not valid JSON", path=path, field=f"record {i}") from None
+            name = JSON_KINDS.get(kind)
+            if name == "calibration":
+                take.calibration = obj
+                take.calibrations.append((int(frames_so_far[i]), obj))
+            elif name == "metadata" and isinstance(obj, dict):
+                take.metadata.update(obj)
+            parts, expect = [], None
+
+
+def _bench(frames=216_000, ground_truth=False):
+    """`python -m gaip_blender.takefile [frames] [--gt]`: write and read a take, print the timings."""
+    import tempfile
+    rng = np.random.default_rng(0)
+    S = 6
+    q = rng.normal(size=(frames, S, 4)).astype(np.float32)
+    a = rng.normal(size=(frames, S, 3)).astype(np.float32)
+    gt = {}
+    if ground_truth:
+        gt = dict(gt_pose=np.tile(np.eye(3, dtype=np.float32), (frames, 24, 1, 1)),
+                  gt_trans=np.zeros((frames, 3), np.float32))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.gtake"
+        t0 = time.perf_counter()
+        with TakeWriter(path, 60, [f"s{i}" for i in range(S)], ground_truth=ground_truth) as w:
+            w.append_many(np.arange(frames) / 60.0, q, a, **gt)
+        t1 = time.perf_counter()
+        best = min(_timed(read_take, path) for _ in range(3))
+        size = path.stat().st_size
+    print(f"{frames} frames ({frames / 60 / 3600:.2f} h at 60 fps), ground truth {ground_truth}: "
+          f"{size / 1e6:.1f} MB, write {t1 - t0:.2f} s, read_take best of 3 {best:.3f} s")
+
+
+def _timed(fn, *args):
+    t0 = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    import sys
+    _bench(int(next((a for a in sys.argv[1:] if a.isdigit()), 216_000)), "--gt" in sys.argv)
