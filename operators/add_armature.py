@@ -1,0 +1,31 @@
+"""Operator "Add SMPL armature" (gaip.add_smpl_armature)."""
+import bpy
+
+from .armature import SCHEME_ITEMS, build_smpl_armature
+
+
+class GAIP_OT_add_smpl_armature(bpy.types.Operator):
+    """Add a 24-bone SMPL armature at the neutral rest pose, z-up, at the 3D cursor"""
+    bl_idname = "gaip.add_smpl_armature"
+    bl_label = "Add SMPL Armature"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    scheme: bpy.props.EnumProperty(name="Bone Names", items=SCHEME_ITEMS, default='smpl')
+    name: bpy.props.StringProperty(name="Name", default="SMPL")
+
+    @classmethod
+    def poll(cls, context):
+        return context.mode == 'OBJECT' and context.scene is not None
+
+    def execute(self, context):
+        obj = build_smpl_armature(context.collection or context.scene.collection, self.name,
+                                  self.scheme, location=context.scene.cursor.location.copy())
+        for other in context.selected_objects:
+            other.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        self.report({'INFO'}, f"Added SMPL armature {obj.name!r}")
+        return {'FINISHED'}
+
+
+CLASSES = (GAIP_OT_add_smpl_armature,)
