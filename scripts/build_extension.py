@@ -47,6 +47,7 @@ FORBIDDEN = [re.compile(p) for p in (
     r"^tests/", r"^docs/", r"^scripts/", r"^\.", r"/\.", r"__pycache__", r"\.pyc$", r"^out/", r"^dist/",
     r"^cache/", r"^runs/", r"^models/.*\.py$", r"^models/.*/", r"^Makefile$", r"^requirements",
 )]
+MAX_PLAIN_FILE = 5 * 2**20  # anything but a wheel or the ONNX model this big is a leak, not code
 REQUIRED = ["blender_manifest.toml", "__init__.py", "gaip_blender/__init__.py", "operators/__init__.py",
             "ui/__init__.py"]
 
@@ -138,8 +139,11 @@ def check_zip(path, platform):
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
         manifest = zf.read("blender_manifest.toml").decode()
+        large = [i.filename for i in zf.infolist() if i.file_size > MAX_PLAIN_FILE
+                 and not i.filename.endswith((".whl", ".onnx"))]
     problems = [f"missing {r}" for r in REQUIRED if r not in names]
     problems += [f"should not ship {n}" for n in names if any(p.search(n) for p in FORBIDDEN)]
+    problems += [f"unexpectedly large file {n}" for n in large]
     if f'platforms = ["{platform}"]' not in manifest:
         problems.append(f"manifest is not marked for {platform}")
     wheels = [n for n in names if n.endswith(".whl")]

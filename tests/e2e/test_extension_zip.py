@@ -1,0 +1,63 @@
+"""End to end: build the zip with Blender's extension tool, validate it, install it into a temporary
+Blender user dir, enable it, run its operator, disable it (twice). The install runs in a
+subprocess because bpy can be imported only once per process."""
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("bpy")
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+
+def load_build_script():
+    spec = importlib.util.spec_from_file_location("build_extension", ROOT / "scripts" / "build_extension.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def linux_zip(tmp_path_factory):
+    build = load_build_script()
+    out = tmp_path_factory.mktemp("dist")
+    zips = build.build(out, platforms=["linux-x64"])
+    return build, zips["linux-x64"]
+
+
+def test_zip_is_built_validated_and_holds_only_the_extension(linux_zip):
+    build, path = linux_zip
+    # build() already ran `blender_ext validate` on it; run it again here so the check is visible.
+    res = subprocess.run([sys.executable, str(build.blender_ext_cli()), "validate", str(path)],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr
+    names = build.check_zip(path, "linux-x64")
+    assert "operators/armature.py" in names and "gaip_blender/blender_space.py" in names
+    assert not any(n.startswith(("tests/", "docs/", "scripts/")) for n in names)
+    with zipfile.ZipFile(path) as zf:
+        manifest = zf.read("blender_manifest.toml").decode()
+    assert 'id = "gaip_mocap"' in manifest and 'blender_version_min = "4.2.0"' in manifest
+
+
+def test_install_enable_use_disable_in_isolated_user_dir(linux_zip, tmp_path):
+    _, path = linux_zip
+    user_dir = tmp_path / "blender-user"
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user_dir))
+    res = subprocess.run([sys.executable, str(Path(__file__).with_name("install_check.py")), str(path),
+                          str(user_dir)], capture_output=True, text=True, env=env, timeout=300)
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("INSTALL_CHECK ")]
+    assert res.returncode == 0 and lines, res.stdout[-3000:] + res.stderr[-3000:]
+    steps = json.loads(lines[-1][len("INSTALL_CHECK "):])["steps"]
+    failed = [s for s in steps if not s["ok"]]
+    assert not failed, failed
+    names = [s["name"] for s in steps]
+    for expected in ("install", "enabled", "wheels installed", "operator runs", "classes gone after disable 1",
+                     "classes gone after disable 2", "disabled at the end"):
+        assert expected in names
