@@ -1,0 +1,164 @@
+"""Export a trained checkpoint to ONNX and write its model card.
+
+    python -m models.export --checkpoint runs/cpu/best.pt --out models/gaip.onnx
+                            [--card models/gaip.json] [--cache DIR] [--no-metrics]
+
+The card (models/gaip.json) holds the I/O spec, the training data manifest (minutes, subjects,
+licences), the training command/config/commit, validation metrics offline and online (computed with
+onnxruntime on the exported file), the parity check torch vs onnxruntime, and the sha256 of the file.
+"""
+import argparse
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .graph import InferenceGraph
+from .regressor import build_model
+
+OPSET = 17
+IO_SPEC = {
+    "inputs": {
+        "ori": {"dtype": "float32", "shape": ["B", "T", 6, 3, 3],
+                "meaning": "calibrated global sensor orientations (rotation matrices), SMPL world frame "
+                           "(+x left, +y up, +z forward), TransPose order"},
+        "acc": {"dtype": "float32", "shape": ["B", "T", 6, 3],
+                "meaning": "free accelerations (gravity removed) in m/s^2, SMPL world frame"},
+    },
+    "outputs": {
+        "pose": {"dtype": "float32", "shape": ["B", "T", 24, 3, 3],
+                 "meaning": "SMPL local joint rotations; root = pelvis sensor orientation; ignored "
+                            "joints [0,7,8,10,11,20,21,22,23] except the root are identity"},
+        "joints": {"dtype": "float32", "shape": ["B", "T", 24, 3],
+                   "meaning": "joint positions in metres relative to the pelvis (pelvis at 0), "
+                              "world-oriented: FK of pose with the neutral SMPL offsets"},
+    },
+    "sensor_order": ["left_forearm", "right_forearm", "left_lower_leg", "right_lower_leg", "head",
+                     "pelvis"],
+    "fps": 60,
+    "normalisation": "inside the graph (paper eq. 5-6): R_i' = R_root^T R_i, a_i' = R_root^T (a_i - "
+                     "a_root) for the five non-root sensors; the pelvis node keeps R_root and "
+                     "R_root^T a_root. Feed raw calibrated data; do not normalise outside.",
+    "online_protocol": {"past": 20, "future": 5, "window": 26, "output_index": 20},
+    "opset": OPSET,
+}
+
+
+def load_checkpoint(path):
+    st = torch.load(path, map_location="cpu", weights_only=False)
+    model = build_model(st["cfg"]["model"])
+    model.load_state_dict(st["model"])
+    model.eval()
+    return InferenceGraph(model).eval(), st
+
+
+def export_onnx(graph, out_path):
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    ori = torch.eye(3).expand(2, 30, 6, 3, 3).contiguous()
+    acc = torch.zeros(2, 30, 6, 3)
+    dyn = {0: "B", 1: "T"}
+    with torch.no_grad():
+        torch.onnx.export(graph, (ori, acc), str(out_path), input_names=["ori", "acc"],
+                          output_names=["pose", "joints"], opset_version=OPSET,
+                          dynamic_axes={"ori": dyn, "acc": dyn, "pose": dyn, "joints": dyn},
+                          dynamo=False)
+    return out_path
+
+
+def sha256(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def ort_session(path, threads=1):
+    import onnxruntime as ort
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+
+
+def parity(graph, sess, ori, acc):
+    with torch.no_grad():
+        tp, tj = graph(torch.from_numpy(ori), torch.from_numpy(acc))
+    op, oj = sess.run(None, {"ori": ori, "acc": acc})
+    return float(max(np.abs(tp.numpy() - op).max(), np.abs(tj.numpy() - oj).max()))
+
+
+def random_inputs(rng, b, t):
+    from gaip_blender.rotations import axis_angle_to_matrix
+    ori = axis_angle_to_matrix(rng.normal(size=(b, t, 6, 3)) * 1.5).astype(np.float32)
+    acc = (rng.normal(size=(b, t, 6, 3)) * 5).astype(np.float32)
+    return ori, acc
+
+
+def real_inputs(cache, split, frames=300):
+    """The first frames of the first validation clip, as a batch of one (parity on real motion)."""
+    from .data import read_cache
+    clip = read_cache(cache, split)[0]
+    return clip["ori"][None, :frames].astype(np.float32), clip["acc"][None, :frames].astype(np.float32)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m models.export", description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--out", default="models/gaip.onnx")
+    ap.add_argument("--card", help="model card path (default: <out>.json beside the .onnx)")
+    ap.add_argument("--cache", help="corpus cache for the validation metrics (default: config's)")
+    ap.add_argument("--version", default="1.0.0", help="model version written into the card")
+    ap.add_argument("--no-metrics", action="store_true", help="skip validation metrics (tests)")
+    args = ap.parse_args(argv)
+
+    from gaip_blender.model_card import write_card
+    torch.set_num_threads(2)
+    graph, st = load_checkpoint(args.checkpoint)
+    out = export_onnx(graph, args.out)
+    sess = ort_session(out)
+    rng = np.random.default_rng(0)
+    par = {"random": parity(graph, sess, *random_inputs(rng, 2, 64)),
+           "random_batch1": parity(graph, sess, *random_inputs(rng, 1, 26))}
+    card_path = Path(args.card) if args.card else out.with_suffix(".json")
+    run_json = Path(args.checkpoint).parent / "run.json"
+    run = json.loads(run_json.read_text()) if run_json.exists() else {}
+    cfg = st["cfg"]
+    extra = {
+        "description": "GAIP regressor (Skeleton-Aware Graph-Based Adversarial Networks for Human Pose "
+                       "Estimation from Sparse IMUs), trained here; models/README.md",
+        "bytes": out.stat().st_size,
+        "io": IO_SPEC,
+        "command": run.get("command"), "commit": run.get("git_commit"),
+        "training": {"command": run.get("command"), "config": cfg, "config_path": run.get("config_path"),
+                     "git_commit": run.get("git_commit"), "steps": st["step"],
+                     "wall_time_min": round(st["elapsed_s"] / 60, 1), "checkpoint": str(args.checkpoint),
+                     "torch": torch.__version__, "threads": cfg.get("threads")},
+        "export": {"command": "python -m models.export " + " ".join(argv if argv is not None else sys.argv[1:]),
+                   "parity_max_abs_diff": par},
+    }
+    write_card(out, card_path, version=args.version, name="gaip", fps=IO_SPEC["fps"], **extra)
+    if not args.no_metrics:
+        from .evaluate import evaluate, manifest_summary
+        cache = args.cache or cfg["data"]["cache"]
+        split = cfg["data"].get("val_split", "val")
+        extra["training"]["data"] = manifest_summary(cache)
+        par["real"] = parity(graph, sess, *real_inputs(cache, split))
+        t0 = time.time()
+        extra["metrics"] = evaluate(out, card_path, cache, split)
+        extra["metrics"]["seconds"] = round(time.time() - t0, 1)
+        write_card(out, card_path, version=args.version, name="gaip", fps=IO_SPEC["fps"], **extra)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, sha256 {sha256(out)[:12]}...) and {card_path}")
+    print(f"parity torch vs onnxruntime (max abs diff): {par}")
+    if "metrics" in extra:
+        print(json.dumps(extra["metrics"], indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,321 @@
+"""Train GAIP (or a peer / ablation) from a config file.
+
+    python -m models.train --config models/configs/cpu.json [--out runs/cpu] [--cache DIR]
+                           [--synthetic N] [--steps N] [--fresh]
+
+Two phases (paper §4.1.3): "pretrain" trains R_l, R_a and R_p each on its own loss (L_l, L_a, L_rot)
+with ground-truth inputs plus Gaussian noise (sigma noise_leaf on R_a's leaf positions, noise_pos on
+R_p's positions); the three networks share no parameters and are clipped separately, so one loop
+over the three is the same as three separate runs on the same batches. "joint" chains them and trains
+L_l + L_a + L_rot + L_pos + adv_weight * L_adv, with D_p updated (L_D) only every d_every-th step.
+Checkpoints (last.pt, best.pt by validation position error) make a killed run resume where it left
+off: rerun the same command. Logs: train.csv, val.csv, run.json in the output folder.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import losses as L
+from .data import WindowSampler, prepare, read_cache, synthetic_clips, whole
+from .discriminator import Discriminator
+from .fk_torch import positions, sixd_to_matrix, trunk_to_full_global
+from .regressor import build_model
+
+TRAIN_COLS = ["step", "phase", "elapsed_s", "lr", "loss_l", "loss_a", "loss_rot", "loss_pos",
+              "loss_adv", "loss_d", "frames_per_s"]
+VAL_COLS = ["step", "phase", "elapsed_s", "val_l", "val_a", "val_rot", "val_pos", "val_ang_deg",
+            "val_pos_cm"]
+
+
+def load_config(path):
+    with open(path) as f:
+        cfg = json.load(f)
+    for key in ("name", "model", "data", "train"):
+        if key not in cfg:
+            raise SystemExit(f"{path}: missing key {key!r}")
+    return cfg
+
+
+def git_commit():
+    try:
+        return subprocess.check_output(["git", "rev-parse", "HEAD"], text=True,
+                                       stderr=subprocess.DEVNULL).strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def cosine(base, progress, min_ratio):
+    return base * (min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0))))
+
+
+def clip_grads(model, max_norm):
+    subnets = [m for m in (getattr(model, n, None) for n in ("r_l", "r_a", "r_p", "net")) if m is not None]
+    for m in subnets:
+        torch.nn.utils.clip_grad_norm_(m.parameters(), max_norm)
+
+
+def has_cascade(model):
+    return hasattr(model, "stage_l")
+
+
+def pretrain_step(model, batch, tgt, tc):
+    feat = model.features(batch["ori"], batch["acc"])
+    out = {}
+    if has_cascade(model):
+        out["loss_l"] = L.loss_leaf(model.stage_l(feat), tgt)
+        leaf_in = tgt["leaf"] + tc["noise_leaf"] * torch.randn_like(tgt["leaf"])
+        out["loss_a"] = L.loss_pos_all(model.stage_a(feat, leaf_in), tgt)
+        pos_in = tgt["pos"] + tc["noise_pos"] * torch.randn_like(tgt["pos"])
+        rot6d = model.stage_p(feat, pos_in)
+    else:
+        rot6d = model(batch["ori"], batch["acc"])["rot6d"]
+    out["loss_rot"] = L.loss_rot(rot6d, tgt)
+    return out
+
+
+def joint_step(model, disc, batch, tgt, tc):
+    pred = model(batch["ori"], batch["acc"])
+    out = {}
+    if "leaf" in pred:
+        out["loss_l"] = L.loss_leaf(pred["leaf"], tgt)
+        out["loss_a"] = L.loss_pos_all(pred["pos"], tgt)
+    out["loss_rot"] = L.loss_rot(pred["rot6d"], tgt)
+    if tc["use_pos_loss"]:
+        out["loss_pos"] = L.loss_fk(pred["rot6d"], tgt)
+    rot = sixd_to_matrix(pred["rot6d"])
+    if disc is not None:
+        out["loss_adv"] = L.loss_adv(disc(rot))
+    return out, rot
+
+
+def weighted_total(parts, tc):
+    return sum(v * (tc["adv_weight"] if k == "loss_adv" else 1.0) for k, v in parts.items())
+
+
+@torch.no_grad()
+def validate(model, val_batches):
+    model.eval()
+    sums = {c: 0.0 for c in VAL_COLS[3:]}
+    for batch in val_batches:
+        tgt = L.targets(batch)
+        pred = model(batch["ori"], batch["acc"])
+        if "leaf" in pred:
+            sums["val_l"] += L.loss_leaf(pred["leaf"], tgt).item()
+            sums["val_a"] += L.loss_pos_all(pred["pos"], tgt).item()
+        sums["val_rot"] += L.loss_rot(pred["rot6d"], tgt).item()
+        sums["val_pos"] += L.loss_fk(pred["rot6d"], tgt).item()
+        rot = sixd_to_matrix(pred["rot6d"])
+        rel = torch.matmul(rot.transpose(-1, -2), tgt["rot"])
+        cos = ((rel.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2).clamp(-1, 1)
+        sums["val_ang_deg"] += torch.rad2deg(torch.arccos(cos)).mean().item()
+        fk = positions(trunk_to_full_global(rot))
+        sums["val_pos_cm"] += 100 * (fk - tgt["fk"]).norm(dim=-1).mean().item()
+    model.train()
+    return {k: v / len(val_batches) for k, v in sums.items()}
+
+
+def val_windows(clips, window, max_windows):
+    """Non-overlapping windows spread evenly over the validation clips (a fixed, cheap subset)."""
+    from .data import collate
+    pick = [(c, s) for c, clip in enumerate(clips) for s in range(0, len(clip["ori"]) - window + 1, window)]
+    if len(pick) > max_windows:
+        pick = [pick[i] for i in np.linspace(0, len(pick) - 1, max_windows).round().astype(int)]
+    if not pick:  # clips shorter than the window: whole clips, one at a time
+        return [whole(c) for c in clips[:max_windows]]
+    return [collate(clips, pick[i:i + 8], window) for i in range(0, len(pick), 8)]
+
+
+class CsvLog:
+    def __init__(self, path, cols, resume_step):
+        self.path, self.cols = Path(path), cols
+        rows = []
+        if self.path.exists() and resume_step is not None:  # drop rows logged after the checkpoint
+            with open(self.path) as f:
+                rows = [r for r in csv.DictReader(f) if int(r["step"]) <= resume_step]
+        with open(self.path, "w", newline="") as f:
+            w = csv.DictWriter(f, cols)
+            w.writeheader()
+            w.writerows(rows)
+
+    def write(self, row):
+        with open(self.path, "a", newline="") as f:
+            csv.DictWriter(f, self.cols).writerow({c: row.get(c, "") for c in self.cols})
+
+
+def save_atomic(obj, path):
+    tmp = Path(str(path) + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_data(cfg, args):
+    dc = cfg["data"]
+    if args.synthetic:
+        train = synthetic_clips(args.synthetic, dc.get("synthetic_frames", 600), cfg["seed"])
+        val = synthetic_clips(max(1, args.synthetic // 4), dc.get("synthetic_frames", 600),
+                              cfg["seed"] + 1000)
+        return [prepare(c) for c in train], [prepare(c) for c in val], "synthetic"
+    cache = args.cache or dc["cache"]
+    train = [prepare(c) for c in read_cache(cache, dc.get("train_split", "train"),
+                                            mirror=dc.get("mirror", False))]
+    val = [prepare(c) for c in read_cache(cache, dc.get("val_split", "val"), mirror=False)]
+    return train, val, str(cache)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m models.train", description=__doc__.split("\n")[0])
+    ap.add_argument("--config", required=True)
+    ap.add_argument("--out", help="output folder (default runs/<config name>)")
+    ap.add_argument("--cache", help="corpus cache folder (default: config data.cache)")
+    ap.add_argument("--synthetic", type=int, default=0, metavar="N",
+                    help="train on N synthetic clips instead of the corpus (smoke tests)")
+    ap.add_argument("--steps", type=int, help="stop after this many steps in total (smoke tests)")
+    ap.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
+    args = ap.parse_args(argv)
+
+    cfg = load_config(args.config)
+    tc = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv": True, "use_pos_loss": True,
+          "adv_weight": 0.01, "grad_clip": 1.0, "lr_min_ratio": 0.05, "log_every": 20,
+          "val_every": 200, "ckpt_every": 100, **cfg["train"]}
+    out_dir = Path(args.out or Path("runs") / cfg["name"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(int(cfg.get("threads", 2)))
+    torch.manual_seed(cfg["seed"])
+    np.random.seed(cfg["seed"])
+
+    t_load = time.time()
+    train_clips, val_clips, data_src = load_data(cfg, args)
+    dc = cfg["data"]
+    sampler = WindowSampler(train_clips, dc["window"], dc["step"], dc["batch"], cfg["seed"])
+    vb = val_windows(val_clips, dc.get("val_window", 256), dc.get("val_max_windows", 64))
+    frames = sum(len(c["ori"]) for c in train_clips)
+    print(f"[{cfg['name']}] data {data_src}: {len(train_clips)} train clips, {frames} frames "
+          f"({frames / 3600:.1f} min), {len(sampler.index)} windows; {len(val_clips)} val clips; "
+          f"loaded in {time.time() - t_load:.0f} s", flush=True)
+
+    model = build_model(cfg["model"])
+    disc = Discriminator(**cfg.get("disc", {})) if tc["use_adv"] else None
+    opt_g = torch.optim.Adam(model.parameters(), lr=tc["lr"])
+    opt_d = torch.optim.Adam(disc.parameters(), lr=tc.get("lr_d", tc["lr"])) if disc else None
+    n_pre, n_joint = int(tc["pretrain_steps"]), int(tc["joint_steps"])
+    total = n_pre + n_joint
+    if args.steps is not None:
+        total = min(total, args.steps)
+
+    step, elapsed0, best = 0, 0.0, float("inf")
+    ckpt = out_dir / "last.pt"
+    if ckpt.exists() and not args.fresh:
+        st = torch.load(ckpt, weights_only=False)
+        model.load_state_dict(st["model"])
+        opt_g.load_state_dict(st["opt_g"])
+        if disc is not None:
+            disc.load_state_dict(st["disc"])
+            opt_d.load_state_dict(st["opt_d"])
+        sampler.load_state(st["sampler"])
+        torch.set_rng_state(st["torch_rng"])
+        step, elapsed0, best = st["step"], st["elapsed_s"], st["best"]
+        print(f"[{cfg['name']}] resumed from {ckpt} at step {step}", flush=True)
+    tlog = CsvLog(out_dir / "train.csv", TRAIN_COLS, step if step else None)
+    vlog = CsvLog(out_dir / "val.csv", VAL_COLS, step if step else None)
+    run_info = {"command": "python -m models.train " + " ".join(argv if argv is not None else sys.argv[1:]),
+                "config_path": str(args.config), "config": cfg, "git_commit": git_commit(),
+                "data": data_src, "train_clips": len(train_clips), "train_frames": frames,
+                "val_clips": len(val_clips), "torch": torch.__version__}
+    (out_dir / "run.json").write_text(json.dumps(run_info, indent=2))
+
+    stop = {"flag": False}
+    def on_signal(signum, _frame):  # noqa: E306
+        stop["flag"] = True
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+
+    def checkpoint(path=ckpt):
+        save_atomic({"cfg": cfg, "step": step, "model": model.state_dict(), "opt_g": opt_g.state_dict(),
+                     "disc": disc.state_dict() if disc else None,
+                     "opt_d": opt_d.state_dict() if opt_d else None, "sampler": sampler.state(),
+                     "torch_rng": torch.get_rng_state(), "elapsed_s": elapsed,
+                     "best": best}, path)
+
+    model.train()
+    t0, elapsed = time.time(), elapsed0
+    acc_sum, acc_n, frames_done, t_last = {}, 0, 0, time.time()
+    while step < total and not stop["flag"]:
+        phase = "pretrain" if step < n_pre else "joint"
+        progress = step / max(n_pre, 1) if phase == "pretrain" else (step - n_pre) / max(n_joint, 1)
+        base = tc["lr"] if phase == "pretrain" else tc.get("lr_joint", tc["lr"])
+        lr = cosine(base, progress, tc["lr_min_ratio"])
+        for g in opt_g.param_groups:
+            g["lr"] = lr
+        batch = sampler.next()
+        tgt = L.targets(batch)
+        if phase == "pretrain":
+            parts = pretrain_step(model, batch, tgt, tc)
+            rot = None
+        else:
+            if disc is not None:
+                disc.requires_grad_(False)     # regressor step: D frozen
+            parts, rot = joint_step(model, disc if phase == "joint" else None, batch, tgt, tc)
+        opt_g.zero_grad(set_to_none=True)
+        weighted_total(parts, tc).backward()
+        clip_grads(model, tc["grad_clip"])
+        opt_g.step()
+        if phase == "joint" and disc is not None and (step - n_pre) % tc["d_every"] == 0:
+            disc.requires_grad_(True)
+            loss_d = L.loss_disc(disc(tgt["rot"]), disc(rot.detach()))
+            opt_d.zero_grad(set_to_none=True)
+            loss_d.backward()
+            torch.nn.utils.clip_grad_norm_(disc.parameters(), tc["grad_clip"])
+            opt_d.step()
+            parts["loss_d"] = loss_d
+        step += 1
+        for k, v in parts.items():
+            acc_sum[k] = acc_sum.get(k, 0.0) + float(v.detach())
+        acc_n += 1
+        frames_done += batch["ori"].shape[0] * batch["ori"].shape[1]
+        elapsed = elapsed0 + time.time() - t0
+
+        if step % tc["log_every"] == 0 or step == total:
+            fps = frames_done / max(time.time() - t_last, 1e-9)
+            row = {"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}", "lr": f"{lr:.3g}",
+                   "frames_per_s": f"{fps:.0f}"}
+            row.update({k: f"{acc_sum[k] / acc_n:.5g}" for k in acc_sum})
+            tlog.write(row)
+            eta = (total - step) * elapsed / max(step, 1) / 60 if not elapsed0 else float("nan")
+            shown = " ".join(f"{k[5:]}={acc_sum[k] / acc_n:.4g}" for k in acc_sum)
+            print(f"[{cfg['name']}] step {step}/{total} {phase} {shown} lr={lr:.2g} {fps:.0f} frames/s "
+                  f"elapsed {elapsed / 60:.1f} min eta {eta:.1f} min", flush=True)
+            acc_sum, acc_n, frames_done, t_last = {}, 0, 0, time.time()
+        if step % tc["val_every"] == 0 or step == total:
+            v = validate(model, vb)
+            vlog.write({"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}",
+                        **{k: f"{x:.5g}" for k, x in v.items()}})
+            print(f"[{cfg['name']}] val step {step}: ang {v['val_ang_deg']:.2f} deg, "
+                  f"pos {v['val_pos_cm']:.2f} cm, rot {v['val_rot']:.4g}", flush=True)
+            if phase == "joint" and v["val_pos_cm"] < best:
+                best = v["val_pos_cm"]
+                checkpoint(out_dir / "best.pt")
+        if step % tc["ckpt_every"] == 0 or step == total or step == n_pre:
+            checkpoint()
+    checkpoint()
+    if stop["flag"]:
+        print(f"[{cfg['name']}] interrupted at step {step}; rerun the same command to resume", flush=True)
+        return 1
+    if not (out_dir / "best.pt").exists():
+        checkpoint(out_dir / "best.pt")
+    print(f"[{cfg['name']}] done: {step} steps in {elapsed / 60:.1f} min; best val pos {best:.2f} cm",
+          flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
