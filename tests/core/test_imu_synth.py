@@ -1,4 +1,5 @@
 """Virtual IMUs on analytic motion (no mocap files needed)."""
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -9,7 +10,7 @@ from gaip_blender.errors import InputError
 from gaip_blender.fk import forward_kinematics
 from gaip_blender.imu_realism import Realism
 from gaip_blender.imu_synth import free_acceleration, sensor_sites, site_offsets, synthesize
-from gaip_blender.skeleton import IMU_JOINTS, REST_OFFSETS, rest_joints
+from gaip_blender.skeleton import IMU_JOINTS, IMU_NAMES, REST_OFFSETS, rest_joints
 
 FPS = 60.0
 
@@ -163,3 +164,40 @@ def test_noise_spec_parsing():
     for bad in ("acc", "loud=1", "acc=x", "acc=-1", "acc=nan"):
         with pytest.raises(InputError):
             Realism.parse(bad)
+
+
+def test_synth_writes_a_take_with_ground_truth(tmp_path):
+    from gaip_blender.commands.synth import write_take
+    from gaip_blender.takefile import read_take
+    m = wiggle(T=150)
+    m.name, m.subject, m.licence, m.source = "w", "s1", "CC0", "test"
+    target = tmp_path / "sub" / "w.gtake"
+    n = write_take(m, target, seed=3, realism=Realism.parse("light"), source_file="x.bvh")
+    take = read_take(target)
+    ori, acc = synthesize(m, rng=3, realism=Realism.parse("light"))
+    assert n == len(take) == 150 and take.complete
+    assert np.abs(R.quat_to_matrix(take.quat) - ori).max() < 1e-5
+    assert np.abs(take.acc - acc).max() < 1e-4 * max(1.0, np.abs(acc).max())
+    assert np.abs(take.gt_pose - m.local_rots).max() < 1e-6 and np.abs(take.gt_trans - m.trans).max() < 1e-6
+    assert take.calibration["method"] == "identity" and take.sensor_labels == list(IMU_NAMES)
+    assert take.metadata["seed"] == 3 and take.metadata["noise"]["mount_deg"] == 3
+    assert np.allclose(np.diff(take.timestamps), 1 / 60)
+    with pytest.raises(InputError, match="exists"):
+        write_take(m, target, seed=3, realism=Realism())
+
+
+def test_synth_plan(tmp_path):
+    from gaip_blender.commands.synth import plan
+    src = tmp_path / "in"
+    for rel in ("a/x.bvh", "b/x.bvh", "c.amc"):
+        (src / rel).parent.mkdir(parents=True, exist_ok=True)
+        (src / rel).write_text("")
+    lister = lambda root: [p for p in Path(root).rglob("*") if p.is_file()]  # noqa: E731
+    jobs = plan([src], tmp_path / "out", lister)
+    assert [t.relative_to(tmp_path / "out").as_posix() for _, t in jobs] == ["a/x.gtake", "b/x.gtake", "c.gtake"]
+    single = plan([src / "c.amc"], tmp_path / "one.gtake", lister)
+    assert single == [(src / "c.amc", tmp_path / "one.gtake")]
+    with pytest.raises(InputError, match="single"):
+        plan([src], tmp_path / "one.gtake", lister)
+    with pytest.raises(InputError, match="no such"):
+        plan([tmp_path / "missing.bvh"], tmp_path / "o", lister)
