@@ -5,12 +5,14 @@ pelvis sensor), joints (B,T,24,3) root-relative FK positions. Inside: the paper'
 (R_root^T R_i, R_root^T (a_i - a_root)), linear -> 2-layer bidirectional GRU -> linear -> 6D of the 15
 reduced joints' root-relative global rotations. Its weights are random (seeded), but its GRU makes the
 output depend on past and future frames, so chunking and online windows change results as in the real
-model. Use through the `tiny_model` fixture (tests/conftest.py) or export_tiny_model().
+model. Use the `tiny_model` fixture (`from onnx_fixture import tiny_model` in a test module) or
+export_tiny_model().
 """
 import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gaip_blender.model_card import write_card
 from gaip_blender.skeleton import IGNORED_JOINTS, PARENTS, REDUCED_JOINTS, REST_OFFSETS
@@ -101,3 +103,10 @@ def random_take(num_frames, seed=0):
     ori = axis_angle_to_matrix(aa)
     acc = 3.0 * np.cos(2 * np.pi * freq[None] * t[:, None, None] * 1.3 + phase[None])
     return ori, acc
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory):
+    """(onnx_path, card_path) of the tiny model, exported once per test session."""
+    pytest.importorskip("torch")
+    return export_tiny_model(tmp_path_factory.mktemp("tiny_model"))

@@ -11,7 +11,7 @@ from gaip_blender.engine import Engine, chunk_plan
 from gaip_blender.errors import InputError, ModelError
 from gaip_blender.fk import forward_kinematics
 from gaip_blender.rotations import geodesic_angle
-from onnx_fixture import random_take
+from onnx_fixture import random_take, tiny_model  # noqa: F401 (tiny_model is a fixture)
 
 REPO = Path(__file__).resolve().parents[2]
 
