@@ -129,7 +129,10 @@ def test_crafted_pickle_runs_nothing(tmp_path, payload):
     data["imu_acc"] = payload(str(target))
     path = tmp_path / "evil.pkl"
     path.write_bytes(pickle.dumps(data, protocol=2))
-    # the same pickle really would create the file if loaded with plain pickle (not done here)
+    # the payload is real: plain pickle would create the file
+    control = tmp_path / "control.txt"
+    pickle.loads(pickle.dumps(payload(str(control)), protocol=2))
+    assert control.exists()
     with pytest.raises(InputError, match="refused to load.*(open|system).*not run") as exc:
         load_imu_file(path)
     assert "evil.pkl" in str(exc.value)
