@@ -1,0 +1,102 @@
+"""`python -m gaip_blender evaluate` on takes with ground truth (and on mocap when the readers exist)."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaip_blender.__main__ import main
+from gaip_blender.engine import Engine
+from gaip_blender.fk import forward_kinematics
+from gaip_blender.imu_synth import synthesize_from_fk
+from gaip_blender.metrics import sequence_metrics
+from gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat
+from gaip_blender.skeleton import IMU_NAMES
+from onnx_fixture import tiny_model  # noqa: F401 (fixture)
+
+
+def smooth_pose(num, seed):
+    rng = np.random.default_rng(seed)
+    t = np.arange(num)[:, None, None] / 60.0
+    aa = rng.uniform(0.1, 0.5, (24, 3)) * np.sin(2 * np.pi * rng.uniform(0.3, 1.0, (24, 3)) * t
+                                                   + rng.uniform(0, 6, (24, 3)))
+    return axis_angle_to_matrix(aa)
+
+
+def write_gt_take(path, num, seed, ground_truth=True):
+    from gaip_blender.takefile import TakeWriter, identity_calibration
+
+    pose = smooth_pose(num, seed)
+    trans = np.zeros((num, 3))
+    glob, pos = forward_kinematics(pose, trans)
+    ori, acc = synthesize_from_fk(glob, pos, 60.0)
+    with TakeWriter(path, 60, IMU_NAMES, calibration=identity_calibration(6), ground_truth=ground_truth,
+                    metadata={"name": path.stem}) as w:
+        w.append_many(np.arange(num) / 60, matrix_to_quat(ori), acc, None,
+                      *((pose, trans) if ground_truth else (None, None)))
+    return ori, acc, pose
+
+
+def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys):  # noqa: F811
+    src = tmp_path / "takes"
+    src.mkdir()
+    a = write_gt_take(src / "a.gtake", 90, 1)
+    write_gt_take(src / "b.gtake", 70, 2)
+    out = tmp_path / "res.json"
+    rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(src), "--json", str(out)])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence"}
+    assert res["mode"] == "offline" and res["sequences"] == 2 and res["frames"] == 160
+    assert set(res["metrics"]) == {"sip_deg", "ang_deg", "pos_cm", "jitter", "mesh_cm"}
+    assert res["metrics"]["mesh_cm"] is None
+    per = {s["name"]: s for s in res["per_sequence"]}
+    # the per-sequence figures are the engine's output scored by the metrics module
+    expect = sequence_metrics(Engine(*tiny_model).solve_offline(a[0], a[1]), a[2])
+    for key in ("sip_deg", "ang_deg", "pos_cm", "jitter"):
+        assert per["a"][key] == pytest.approx(expect[key], rel=1e-5)
+        vals = [per["a"][key], per["b"][key]]
+        assert res["metrics"][key]["mean"] == pytest.approx(np.mean(vals))
+        assert res["metrics"][key]["std"] == pytest.approx(np.std(vals))
+    table = capsys.readouterr().out
+    assert "SIP err (deg)" in table and "mean ± std" in table and "n/a" in table
+
+
+def test_online_mode_uses_the_online_protocol(tmp_path, tiny_model):  # noqa: F811
+    ori, acc, pose = write_gt_take(tmp_path / "c.gtake", 80, 3)
+    out = tmp_path / "on.json"
+    rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "c.gtake"),
+               "--mode", "online", "--json", str(out)])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    expect = sequence_metrics(Engine(*tiny_model).solve_online(ori, acc), pose)
+    assert res["mode"] == "online"
+    assert res["per_sequence"][0]["ang_deg"] == pytest.approx(expect["ang_deg"], rel=1e-5)
+
+
+def test_failed_source_is_reported_and_others_continue(tmp_path, tiny_model, capsys):  # noqa: F811
+    write_gt_take(tmp_path / "good.gtake", 40, 4)
+    write_gt_take(tmp_path / "nogt.gtake", 40, 5, ground_truth=False)
+    rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "good.gtake"),
+               str(tmp_path / "nogt.gtake")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "nogt.gtake" in err and "no ground-truth pose" in err
+
+
+def test_bad_model_stops_before_any_work(tmp_path, capsys):
+    write_gt_take(tmp_path / "x.gtake", 30, 6)
+    rc = main(["evaluate", "--model", str(tmp_path / "missing.onnx"), "--source", str(tmp_path)])
+    assert rc == 1 and "not found" in capsys.readouterr().err
+
+
+def test_mocap_source_synthesises_imus(tmp_path, tiny_model):  # noqa: F811
+    motion = pytest.importorskip("gaip_blender.motion")
+    fixtures = sorted(Path(__file__).resolve().parents[1].glob("fixtures/**/*.bvh"))
+    if not fixtures:
+        pytest.skip("no mocap fixture")
+    out = tmp_path / "m.json"
+    rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(fixtures[0]), "--json", str(out)])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    clip = motion.load_smpl_motion(fixtures[0])
+    assert res["frames"] == len(clip.local_rots) and res["metrics"]["ang_deg"]["mean"] > 0
