@@ -21,19 +21,21 @@ from .skeleton import IMU_NAMES
 
 ACC_LIMIT = 16 * 9.80665  # m/s^2
 ROT_TOL = 0.05
+_EYE = np.eye(3)
 
 
 def invalid_mask(ori, acc, valid=None):
     """(..., 6) bool: True where a sample must not reach the model. ori (...,6,3,3), acc (...,6,3)."""
-    ori = np.asarray(ori, dtype=np.float64)
-    acc = np.asarray(acc, dtype=np.float64)
+    ori = np.asarray(ori)
+    acc = np.asarray(acc)
     with np.errstate(invalid="ignore", over="ignore"):
-        bad = ~np.isfinite(ori).all(axis=(-1, -2)) | ~np.isfinite(acc).all(axis=-1)
-        bad |= np.linalg.norm(np.nan_to_num(acc, nan=0.0, posinf=1e30, neginf=-1e30), axis=-1) > ACC_LIMIT
-        r = np.nan_to_num(ori)
-        rtr = np.swapaxes(r, -1, -2) @ r
-        bad |= np.abs(rtr - np.eye(3)).max(axis=(-1, -2)) > ROT_TOL
-        bad |= np.linalg.det(r) < 0
+        # NaN compares False everywhere below, so the finiteness test alone catches it
+        bad = ~(np.isfinite(ori).all(axis=(-1, -2)) & np.isfinite(acc).all(axis=-1))
+        bad |= np.einsum("...i,...i->...", acc, acc) > ACC_LIMIT ** 2
+        dev = np.swapaxes(ori, -1, -2) @ ori
+        dev -= _EYE
+        bad |= np.abs(dev).max(axis=(-1, -2)) > ROT_TOL
+        bad |= np.linalg.det(ori) < 0
     if valid is not None:
         bad |= ~np.asarray(valid, dtype=bool)
     return bad
