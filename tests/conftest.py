@@ -27,8 +27,12 @@ def load_extension_package():
     sys.modules[DEV_PACKAGE] = module
     try:
         spec.loader.exec_module(module)
+        # The root __init__ imports the Blender layer lazily (in register); tests want it now.
+        for sub in ("operators", "operators.armature", "operators.keyframing", "ui"):
+            importlib.import_module(f"{DEV_PACKAGE}.{sub}")
     except BaseException:
-        del sys.modules[DEV_PACKAGE]
+        for name in [n for n in sys.modules if n == DEV_PACKAGE or n.startswith(DEV_PACKAGE + ".")]:
+            del sys.modules[name]
         raise
     return module
 
