@@ -106,7 +106,7 @@ class Simulator:
     def __init__(self, ori, acc, fps=60.0, protocol="witmotion", rate=60.0, drop=0.0, garbage=0.0, seed=None,
                  noise_deg=0.2, acc_noise=0.05, calibration_phase=True, hold_s=3.0, tpose_s=3.0,
                  held=DEFAULT_HELD, hold_alignment="model", shared_heading=True, loop=False, quat_order="wxyz",
-                 link_dir=None, sensor_labels=IMU_NAMES, bad_gravity=(), moving_in_hold=()):
+                 link_dir=None, sensor_labels=IMU_NAMES, bad_gravity=(), moving_in_hold=(), keep_log=False):
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol must be one of {PROTOCOLS}, not {protocol!r}")
         ori = np.asarray(ori, dtype=np.float64)
@@ -149,6 +149,7 @@ class Simulator:
         self.samples_dropped = np.zeros(self.n_sensors, np.int64)
         self.garbage_events = 0
         self.host_commands = []       # (port, reg, value) config writes received from the host
+        self.log = [] if keep_log else None   # (timeline t, sensor, quat, f_sensor) of every sample sent
         self._prev_r = [None] * self.n_sensors
         self._stop = threading.Event()
         self._thread = None
@@ -238,6 +239,8 @@ class Simulator:
             if self.garbage and self.rng.random() < self.garbage:
                 data = self._spoil(data)
             self.samples_sent[s] += 1
+            if self.log is not None:
+                self.log.append((t, s, quat[s], f[s]))
             out[s if self.protocol == "witmotion" else 0] += data
         return out
 
