@@ -50,3 +50,22 @@ def test_a_failed_register_leaves_nothing_behind(extension, monkeypatch):
     finally:
         monkeypatch.undo()
         extension.register()
+
+
+def test_panel_draws_the_operator_menu(extension):
+    """Panels cannot draw headless; call draw() with a recording layout instead."""
+    calls = []
+
+    class Recorder:
+        def __getattr__(self, name):
+            def record(*args, **kwargs):
+                calls.append((name, args, kwargs))
+                return self
+            return record
+
+    class FakePanel:
+        layout = Recorder()
+
+    bpy.types.GAIP_PT_main.draw(FakePanel(), bpy.context)
+    menus = [c for c in calls if c[0] == "operator_menu_enum"]
+    assert menus and menus[0][1] == ("gaip.add_smpl_armature", "scheme")
