@@ -41,6 +41,7 @@ try:
          and str(installed).startswith(str(user_dir)), installed)
     site = list(user_dir.glob("**/site-packages"))
     step("wheels installed", any((s / "onnxruntime").is_dir() and (s / "serial").is_dir() for s in site), site)
+    step("extension site-packages on sys.path", any(str(s) in sys.path for s in site), sys.path)
     step("classes after enable", all(classes_present().values()), classes_present())
     res = bpy.ops.gaip.add_smpl_armature(scheme='smplx')
     obj = bpy.context.view_layer.objects.active

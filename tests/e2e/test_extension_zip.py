@@ -58,6 +58,7 @@ def test_install_enable_use_disable_in_isolated_user_dir(linux_zip, tmp_path):
     failed = [s for s in steps if not s["ok"]]
     assert not failed, failed
     names = [s["name"] for s in steps]
-    for expected in ("install", "enabled", "wheels installed", "operator runs", "classes gone after disable 1",
+    for expected in ("install", "enabled", "wheels installed", "extension site-packages on sys.path",
+                     "operator runs", "classes gone after disable 1",
                      "classes gone after disable 2", "disabled at the end"):
         assert expected in names
