@@ -32,7 +32,7 @@ def read_cache(cache, split, mirror=False):
     manifest = read_manifest(cache)
     clips = []
     for entry in manifest["clips"]:
-        if entry.get("split") != split:
+        if entry.get("split") != split or entry.get("mirrored"):
             continue
         path = cache / "clips" / f"{entry['id']}.npz"
         with np.load(path) as z:

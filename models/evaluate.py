@@ -25,8 +25,10 @@ def manifest_summary(cache):
     manifest = read_manifest(cache)
     out = {"cache": str(cache), "manifest_version": manifest.get("version"), "splits": {}}
     for split in sorted({c.get("split") for c in manifest["clips"]}):
-        clips = [c for c in manifest["clips"] if c.get("split") == split]
+        clips = [c for c in manifest["clips"] if c.get("split") == split and not c.get("mirrored")]
         out["splits"][split] = {
+            "mirrored_copies": sum(1 for c in manifest["clips"]
+                                   if c.get("split") == split and c.get("mirrored")),
             "clips": len(clips),
             "frames": int(sum(c.get("frames", 0) for c in clips)),
             "minutes": round(float(sum(c.get("minutes", 0.0) for c in clips)), 2),

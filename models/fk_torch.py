@@ -50,7 +50,7 @@ def _cross(a, b):
 
 
 def _normalize(v, eps=1e-8):
-    return v / torch.sqrt((v * v).sum(dim=-1, keepdim=True) + eps)
+    return v / torch.clamp(torch.sqrt((v * v).sum(dim=-1, keepdim=True)), min=eps)
 
 
 def sixd_to_matrix(d6):

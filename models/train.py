@@ -46,6 +46,15 @@ def load_config(path):
     return cfg
 
 
+TRAIN_DEFAULTS = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv": True,
+                  "use_pos_loss": True, "adv_weight": 0.01, "grad_clip": 1.0, "lr_min_ratio": 0.05,
+                  "log_every": 20, "val_every": 200, "ckpt_every": 100}
+
+
+def train_settings(cfg):
+    return {**TRAIN_DEFAULTS, **cfg["train"]}
+
+
 def git_commit():
     try:
         return subprocess.check_output(["git", "rev-parse", "HEAD"], text=True,
@@ -100,6 +109,32 @@ def joint_step(model, disc, batch, tgt, tc):
 
 def weighted_total(parts, tc):
     return sum(v * (tc["adv_weight"] if k == "loss_adv" else 1.0) for k, v in parts.items())
+
+
+def train_step(model, disc, opt_g, opt_d, batch, step, n_pre, tc):
+    """One optimisation step; returns the losses (tensors) and whether D was updated."""
+    tgt = L.targets(batch)
+    if step < n_pre:
+        parts, rot = pretrain_step(model, batch, tgt, tc), None
+    else:
+        if disc is not None:
+            disc.requires_grad_(False)     # regressor step: D frozen (paper §3.5)
+        parts, rot = joint_step(model, disc, batch, tgt, tc)
+    opt_g.zero_grad(set_to_none=True)
+    weighted_total(parts, tc).backward()
+    clip_grads(model, tc["grad_clip"])
+    opt_g.step()
+    parts["d_stepped"] = False
+    if step >= n_pre and disc is not None and (step - n_pre) % tc["d_every"] == 0:
+        disc.requires_grad_(True)
+        loss_d = L.loss_disc(disc(tgt["rot"]), disc(rot.detach()))
+        opt_d.zero_grad(set_to_none=True)
+        loss_d.backward()
+        torch.nn.utils.clip_grad_norm_(disc.parameters(), tc["grad_clip"])
+        opt_d.step()
+        parts["loss_d"] = loss_d
+        parts["d_stepped"] = True
+    return parts
 
 
 @torch.no_grad()
@@ -184,9 +219,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     cfg = load_config(args.config)
-    tc = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv": True, "use_pos_loss": True,
-          "adv_weight": 0.01, "grad_clip": 1.0, "lr_min_ratio": 0.05, "log_every": 20,
-          "val_every": 200, "ckpt_every": 100, **cfg["train"]}
+    tc = train_settings(cfg)
     out_dir = Path(args.out or Path("runs") / cfg["name"])
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(int(cfg.get("threads", 2)))
@@ -257,26 +290,8 @@ def main(argv=None):
         for g in opt_g.param_groups:
             g["lr"] = lr
         batch = sampler.next()
-        tgt = L.targets(batch)
-        if phase == "pretrain":
-            parts = pretrain_step(model, batch, tgt, tc)
-            rot = None
-        else:
-            if disc is not None:
-                disc.requires_grad_(False)     # regressor step: D frozen
-            parts, rot = joint_step(model, disc if phase == "joint" else None, batch, tgt, tc)
-        opt_g.zero_grad(set_to_none=True)
-        weighted_total(parts, tc).backward()
-        clip_grads(model, tc["grad_clip"])
-        opt_g.step()
-        if phase == "joint" and disc is not None and (step - n_pre) % tc["d_every"] == 0:
-            disc.requires_grad_(True)
-            loss_d = L.loss_disc(disc(tgt["rot"]), disc(rot.detach()))
-            opt_d.zero_grad(set_to_none=True)
-            loss_d.backward()
-            torch.nn.utils.clip_grad_norm_(disc.parameters(), tc["grad_clip"])
-            opt_d.step()
-            parts["loss_d"] = loss_d
+        parts = train_step(model, disc, opt_g, opt_d, batch, step, n_pre, tc)
+        parts.pop("d_stepped")
         step += 1
         for k, v in parts.items():
             acc_sum[k] = acc_sum.get(k, 0.0) + float(v.detach())

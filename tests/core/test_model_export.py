@@ -1,0 +1,103 @@
+"""ONNX export of the GAIP graph: round trip, parity torch vs onnxruntime, the I/O contract."""
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+onnx = pytest.importorskip("onnx")
+pytest.importorskip("onnxruntime")
+
+from gaip_blender import rotations as R  # noqa: E402
+from gaip_blender import skeleton as S  # noqa: E402
+from gaip_blender.fk import forward_kinematics  # noqa: E402
+from gaip_blender.model_card import verify_model  # noqa: E402
+from models.data import synthetic_clip  # noqa: E402
+from models.export import OPSET, export_onnx, ort_session, random_inputs  # noqa: E402
+from models.export import main as export_main  # noqa: E402
+from models.graph import InferenceGraph  # noqa: E402
+from models.normalisation import normalise  # noqa: E402
+from models.regressor import build_model  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    graph = InferenceGraph(build_model({"arch": "gaip", "hidden": 16, "dropout": 0.0})).eval()
+    path = export_onnx(graph, tmp_path_factory.mktemp("onnx") / "m.onnx")
+    return graph, path, ort_session(path)
+
+
+def _motion(frames=90, seed=3):
+    clip = synthetic_clip(frames, np.random.default_rng(seed))
+    return clip["ori"][None], clip["acc"][None], clip
+
+
+def _run_both(graph, sess, ori, acc):
+    with torch.no_grad():
+        tp, tj = graph(torch.from_numpy(ori), torch.from_numpy(acc))
+    op, oj = sess.run(["pose", "joints"], {"ori": ori, "acc": acc})
+    return tp.numpy(), tj.numpy(), op, oj
+
+
+@pytest.mark.parametrize("source", ["random", "motion"])
+def test_parity_torch_vs_onnxruntime(exported, source):
+    graph, _, sess = exported
+    if source == "random":      # batch and length differ from the export's example (2, 30)
+        ori, acc = random_inputs(np.random.default_rng(1), 3, 47)
+    else:
+        ori, acc, _ = _motion()
+    tp, tj, op, oj = _run_both(graph, sess, ori, acc)
+    assert op.shape == ori.shape[:2] + (24, 3, 3) and oj.shape == ori.shape[:2] + (24, 3)
+    assert np.abs(tp - op).max() < 1e-4 and np.abs(tj - oj).max() < 1e-4
+
+
+def test_outputs_are_a_valid_smpl_pose(exported):
+    _, _, sess = exported
+    ori, acc, _ = _motion()
+    pose, joints = sess.run(["pose", "joints"], {"ori": ori, "acc": acc})
+    pose, joints = pose[0].astype(np.float64), joints[0].astype(np.float64)
+    eye = np.eye(3)
+    assert np.allclose(pose @ np.swapaxes(pose, -1, -2), eye, atol=1e-5)
+    assert np.allclose(np.linalg.det(pose), 1.0, atol=1e-5)
+    assert np.allclose(pose[:, 0], ori[0, :, 5], atol=1e-6)                    # root = pelvis sensor
+    ignored = [j for j in S.IGNORED_JOINTS if j != 0]
+    assert np.array_equal(pose[:, ignored], np.broadcast_to(eye, pose[:, ignored].shape))
+    _, pos = forward_kinematics(pose)                                            # geometric check
+    assert np.allclose(joints, pos - pos[:, :1], atol=1e-5)
+
+
+def test_graph_uses_standard_ops_at_opset_17(exported):
+    _, path, sess = exported
+    model = onnx.load(str(path))
+    onnx.checker.check_model(model)
+    assert {o.domain for o in model.opset_import} <= {"", "ai.onnx"}
+    assert [o.version for o in model.opset_import if o.domain in ("", "ai.onnx")] == [OPSET]
+    assert {n.domain for n in model.graph.node} <= {"", "ai.onnx"}
+    dims = {i.name: [d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim]
+            for i in list(model.graph.input) + list(model.graph.output)}
+    assert dims["ori"][:2] == dims["acc"][:2] == dims["pose"][:2] == ["B", "T"]
+
+
+def test_normalisation_removes_a_global_rotation():
+    ori, acc, _ = _motion(20)
+    q = R.axis_angle_to_matrix(np.array([0.3, -1.2, 0.7])).astype(np.float32)
+    ori, acc = torch.from_numpy(ori), torch.from_numpy(acc)
+    rot_ori = torch.from_numpy(q) @ ori
+    rot_acc = (torch.from_numpy(q) @ acc.unsqueeze(-1)).squeeze(-1)
+    a, b = normalise(ori, acc), normalise(rot_ori, rot_acc)
+    assert torch.allclose(a[..., :5, :], b[..., :5, :], atol=1e-4)     # eq. 5-6: root frame
+    assert torch.allclose(a[..., 5, :3], b[..., 5, :3], atol=1e-4)     # root acc in root frame
+    assert not torch.allclose(a[..., 5, 3:], b[..., 5, 3:], atol=1e-2)  # root keeps its global rotation
+    assert torch.allclose(a[..., 5, 3:].reshape(1, 20, 3, 3), ori[..., 5, :, :])
+
+
+def test_export_cli_writes_a_card_the_engine_accepts(tmp_path):
+    from models.train import main as train_main
+    run = tmp_path / "run"
+    assert train_main(["--config", "models/configs/tiny.json", "--synthetic", "2", "--out", str(run),
+                       "--steps", "2"]) == 0
+    out = tmp_path / "gaip.onnx"
+    assert export_main(["--checkpoint", str(run / "best.pt"), "--out", str(out), "--no-metrics"]) == 0
+    card, _ = verify_model(out, tmp_path / "gaip.json")
+    assert card["training"]["config"]["name"] == "tiny" and card["opset"] == OPSET
+    assert max(card["export"]["parity_max_abs_diff"].values()) < 1e-4

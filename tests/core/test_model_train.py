@@ -1,0 +1,94 @@
+"""Training of the GAIP model on synthetic motion: overfitting, the adversarial schedule, resuming."""
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from models import losses as L  # noqa: E402
+from models.data import WindowSampler, prepare, synthetic_clips  # noqa: E402
+from models.discriminator import Discriminator  # noqa: E402
+from models.regressor import build_model  # noqa: E402
+from models.train import load_config, main, train_settings, train_step  # noqa: E402
+
+TINY = "models/configs/tiny.json"
+
+
+def _setup(seed=0, batch=2, window=32):
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)
+    cfg = load_config(TINY)
+    clips = [prepare(c) for c in synthetic_clips(2, 64, seed)]
+    sampler = WindowSampler(clips, window, window, batch, seed)
+    model = build_model(cfg["model"])
+    disc = Discriminator(**cfg["disc"])
+    opt_g = torch.optim.Adam(model.parameters(), lr=3e-3)
+    opt_d = torch.optim.Adam(disc.parameters(), lr=1e-3)
+    return cfg, train_settings(cfg), sampler, model, disc, opt_g, opt_d
+
+
+def test_tiny_config_overfits_one_batch():
+    cfg, tc, sampler, model, disc, opt_g, opt_d = _setup()
+    batch = sampler.next()
+    tc = {**tc, "use_adv": False, "grad_clip": 10.0}
+
+    def total():
+        with torch.no_grad():
+            model.eval()
+            tgt = L.targets(batch)
+            out = model(batch["ori"], batch["acc"])
+            model.train()
+            return float(L.loss_leaf(out["leaf"], tgt) + L.loss_pos_all(out["pos"], tgt)
+                         + L.loss_rot(out["rot6d"], tgt) + L.loss_fk(out["rot6d"], tgt))
+
+    start = total()
+    for step in range(60):    # joint phase from the first step (n_pre = 0), no adversary
+        train_step(model, None, opt_g, None, batch, step, 0, tc)
+    end = total()
+    assert np.isfinite(end) and end < start / 5, (start, end)
+
+
+def test_discriminator_steps_only_every_kth_iteration():
+    cfg, tc, sampler, model, disc, opt_g, opt_d = _setup()
+    assert tc["d_every"] == 4
+    n_pre = 2
+    stepped = []
+    for step in range(n_pre + 9):
+        before = [p.detach().clone() for p in disc.parameters()]
+        parts = train_step(model, disc, opt_g, opt_d, sampler.next(), step, n_pre, tc)
+        changed = any(not torch.equal(b, p) for b, p in zip(before, disc.parameters()))
+        assert changed == parts["d_stepped"]
+        stepped.append(parts["d_stepped"])
+        for k, v in parts.items():
+            if k != "d_stepped":
+                assert torch.isfinite(v), (step, k)
+        if step >= n_pre:
+            assert "loss_adv" in parts and 0.0 <= float(parts["loss_adv"]) <= 1.0
+        else:
+            assert "loss_adv" not in parts     # pretraining has no adversary
+    assert stepped == [False, False] + [(s % 4) == 0 for s in range(9)]
+    assert all(p.grad is None or torch.isfinite(p.grad).all() for p in disc.parameters())
+
+
+def _final_weights(out):
+    st = torch.load(out / "last.pt", weights_only=False)
+    return st["step"], st["model"]
+
+
+def test_killed_run_resumes_to_the_same_weights(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(a)]) == 0
+    # the same run "killed" after 5 steps, then restarted with the same command
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(b), "--steps", "9"]) == 0
+    assert _final_weights(b)[0] == 9
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(b)]) == 0
+    (sa, wa), (sb, wb) = _final_weights(a), _final_weights(b)
+    assert sa == sb == 14
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+    rows = (b / "train.csv").read_text().splitlines()
+    steps = [int(r.split(",")[0]) for r in rows[1:]]
+    assert steps == sorted(set(steps))                 # no rows duplicated by the restart
+    run = json.loads((b / "run.json").read_text())
+    assert run["config"]["name"] == "tiny"
