@@ -8,7 +8,8 @@ translation is applied (positions are root-relative) and positions are aligned a
 - ang_deg: mean global angle error over all 24 joints, degrees.
 - pos_cm: mean joint position error after root alignment, centimetres.
 - jitter: mean |third finite difference| of the predicted joint positions x fps^3, in 100 m/s^3.
-- mesh_cm: mean vertex error, centimetres; only with an SMPL model file (see mesh_error), else None.
+- mesh_cm: mean vertex error, centimetres, root aligned; only with the user's SMPL model file (.npz,
+  smpl_mesh.py), else None.
 
 Angle between rotations = |axis-angle(R_pred^T R_gt)|. Dataset score = mean of per-sequence means,
 "±" = population std over sequences.
@@ -59,18 +60,27 @@ def jitter_of_positions(joints, fps):
     return float(np.linalg.norm(d3 * fps ** 3, axis=-1).mean())
 
 
-def mesh_error(pose_p, pose_t, smpl_model=None):
-    """Mean vertex error in cm, or None when no SMPL model file was given.
+def mesh_error(pose_p, pose_t, smpl_model=None, frames_per_block=64):
+    """Mean vertex error in cm after root alignment, or None when no SMPL model was given.
 
     The project ships no SMPL body model (its licence forbids redistribution), so without one the
-    metric is *unavailable* and reported as None, never 0. Skinning a user's model file is not
-    implemented yet: passing one raises NotImplementedError rather than inventing a number.
+    metric is *unavailable* and reported as None, never 0. smpl_model: a path to the user's .npz
+    model or a loaded smpl_mesh.SmplModel. Skinned in blocks of frames to bound memory.
     """
     if smpl_model is None:
         return None
-    raise NotImplementedError(
-        "mesh error needs SMPL linear blend skinning, which is not implemented yet; "
-        "run without --smpl-model to get the other metrics")
+    from .smpl_mesh import SmplModel, load_smpl_model, skin
+
+    model = smpl_model if isinstance(smpl_model, SmplModel) else load_smpl_model(smpl_model)
+    pose_p, pose_t = _masked(pose_p), _masked(pose_t)
+    total, count = 0.0, 0
+    for start in range(0, len(pose_p), frames_per_block):
+        vp, jp = skin(model, pose_p[start:start + frames_per_block])
+        vt, jt = skin(model, pose_t[start:start + frames_per_block])
+        err = np.linalg.norm(vp + (jt[:, :1] - jp[:, :1]) - vt, axis=-1)
+        total += float(err.sum())
+        count += err.size
+    return total / count * 100.0
 
 
 def sequence_metrics(pose_p, pose_t, fps=60.0, smpl_model=None):

@@ -1,7 +1,7 @@
 """Score a model on mocap files (IMUs synthesised on the fly) or on IMU files that carry ground truth.
 
   python -m gaip_blender evaluate --model MODEL.onnx --source PATH... [--skeleton-map JSON]
-         [--mode offline|online] [--noise SPEC] [--seed N] [--json OUT]
+         [--mode offline|online] [--noise SPEC] [--seed N] [--json OUT] [--smpl-model SMPL.npz]
 
 A source is a mocap file or folder (any format gaip_blender.motion reads; six IMUs are synthesised
 with gaip_blender.imu_synth, with the sensor realism of --noise: none, light, realistic, or
@@ -9,7 +9,7 @@ key=value,... as for `synth`), or an IMU file with ground truth (a .gtake writte
 .pkl). Folders are searched for both. Offline runs each whole sequence through the bidirectional
 graph; online uses the exact live protocol (20 past + current + 5 future frames, output at index 20;
 gaip_blender.online_protocol). Metrics: gaip_blender.metrics (SIP, angular, position error, jitter in
-100 m/s^3; mesh error needs an SMPL model and is reported as null). Per-sequence means, then the mean
+100 m/s^3; mesh error only with --smpl-model, your own SMPL .npz, else null). Per-sequence means, then the mean
 and std over sequences. A file that fails is reported and skipped; the exit status is then 1.
 """
 import json
@@ -33,7 +33,7 @@ def add_arguments(parser):
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor realism (default 0)")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
     parser.add_argument("--smpl-model", type=Path, default=None,
-                        help="SMPL model file for the mesh error (not implemented: mesh_cm is null without it)")
+                        help="your SMPL model (.npz) for the mesh error; without it mesh_cm is null")
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
 
 
@@ -133,8 +133,8 @@ def format_table(result):
     agg = result["metrics"]
     lines.append(f"{'mean ± std':<{width}}  {result['frames']:>7}  " + "  ".join(
         f"{'n/a':>17}" if agg[k] is None else f"{agg[k]['mean']:>9.2f} ± {agg[k]['std']:<5.2f}" for k, _ in cols))
-    lines.append(f"model {result['model']}, mode {result['mode']}, {result['sequences']} sequences; "
-                 "mesh error needs an SMPL model (n/a)")
+    note = "; mesh error needs --smpl-model (n/a)" if agg["mesh_cm"] is None else ""
+    lines.append(f"model {result['model']}, mode {result['mode']}, {result['sequences']} sequences{note}")
     return "\n".join(lines)
 
 
@@ -143,8 +143,9 @@ def run(args):
     from ..imu_realism import Realism
 
     if args.smpl_model is not None:
-        raise InputError("mesh error (SMPL skinning) is not implemented yet; leave out --smpl-model",
-                         path=args.smpl_model)
+        from ..smpl_mesh import load_smpl_model
+
+        args.smpl_model = load_smpl_model(args.smpl_model)  # read once, checked before any work
     if args.skeleton_map is not None and not args.skeleton_map.is_file():
         raise InputError("skeleton map not found", path=args.skeleton_map)
     realism = Realism.parse(args.noise)

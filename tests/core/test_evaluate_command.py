@@ -62,6 +62,19 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
     assert "SIP err (deg)" in table and "mean ± std" in table and "n/a" in table
 
 
+def test_mesh_error_with_a_user_smpl_model(tmp_path, tiny_model):  # noqa: F811
+    from test_metrics import toy_smpl
+
+    toy_smpl(tmp_path / "toy.npz", np.random.default_rng(0))
+    write_gt_take(tmp_path / "d.gtake", 40, 7)
+    out = tmp_path / "mesh.json"
+    rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "d.gtake"),
+               "--smpl-model", str(tmp_path / "toy.npz"), "--json", str(out)])
+    res = json.loads(out.read_text())
+    assert rc == 0 and res["metrics"]["mesh_cm"]["mean"] > 0
+    assert res["per_sequence"][0]["mesh_cm"] == res["metrics"]["mesh_cm"]["mean"]
+
+
 def test_online_mode_uses_the_online_protocol(tmp_path, tiny_model):  # noqa: F811
     ori, acc, pose = write_gt_take(tmp_path / "c.gtake", 80, 3)
     out = tmp_path / "on.json"

@@ -118,8 +118,65 @@ def test_aggregate_means_of_sequence_means():
     assert agg["mesh_cm"] is None
 
 
-def test_mesh_error_unavailable_without_model_and_never_zero():
+def toy_smpl(path, rng, posedirs=False):
+    """A 72-vertex stand-in for an SMPL .npz: 3 vertices per joint, one of them on the joint."""
+    from gaip_blender.skeleton import PARENTS, rest_joints
+
+    joints = rest_joints()
+    verts = np.repeat(joints, 3, axis=0) + np.concatenate(
+        [np.zeros((24, 1, 3)), rng.normal(scale=0.05, size=(24, 2, 3))], axis=1).reshape(72, 3)
+    weights = np.repeat(np.eye(24), 3, axis=0)
+    jreg = np.zeros((24, 72))
+    jreg[np.arange(24), np.arange(24) * 3] = 1.0
+    extra = {"posedirs": rng.normal(scale=0.01, size=(72, 3, 207))} if posedirs else {}
+    np.savez(path, v_template=verts, weights=weights, J_regressor=jreg,
+             kintree_table=np.stack([np.where(PARENTS < 0, 2 ** 32 - 1, PARENTS), np.arange(24)]), **extra)
+    return verts
+
+
+def test_mesh_error_matches_rigid_skinning(tmp_path):
+    from gaip_blender.fk import forward_kinematics
+    from gaip_blender.skeleton import PARENTS, rest_joints
+    from gaip_blender.smpl_mesh import load_smpl_model, skin
+
+    rng = np.random.default_rng(6)
+    verts = toy_smpl(tmp_path / "toy.npz", rng)
+    model = load_smpl_model(tmp_path / "toy.npz")
+    gt = metrics._masked(random_pose(5, rng))
+    pred = gt.copy()
+    pred[:, 16] = gt[:, 16] @ rot_deg([0, 0, 1], 10.0)
+    # independent answer: each vertex moves rigidly with its joint (FK of our skeleton)
+    joints = rest_joints()
+    offsets = np.array([joints[j] - (joints[p] if p >= 0 else 0) for j, p in enumerate(PARENTS)])
+
+    def rigid(pose):
+        glob, pos = forward_kinematics(pose, offsets=offsets)
+        owner = np.repeat(np.arange(24), 3)
+        return pos[:, owner] + np.einsum("tvij,vj->tvi", glob[:, owner], verts - joints[owner]), pos
+
+    vt, jt = rigid(gt)
+    vp, jp = rigid(pred)
+    got_v, got_j = skin(model, gt)
+    assert np.allclose(got_v, vt, atol=1e-12) and np.allclose(got_j, jt, atol=1e-12)
+    expect = np.linalg.norm(vp + (jt[:, :1] - jp[:, :1]) - vt, axis=-1).mean() * 100
+    assert expect > 0.5
+    assert metrics.mesh_error(pred, gt, tmp_path / "toy.npz", frames_per_block=2) == pytest.approx(expect)
+    assert metrics.sequence_metrics(pred, gt, smpl_model=model)["mesh_cm"] == pytest.approx(expect)
+
+
+def test_mesh_error_zero_for_same_pose_even_with_pose_blend_shapes(tmp_path):
+    rng = np.random.default_rng(7)
+    toy_smpl(tmp_path / "toy.npz", rng, posedirs=True)
+    pose = random_pose(4, rng)
+    assert metrics.mesh_error(pose, pose, tmp_path / "toy.npz") == pytest.approx(0, abs=1e-12)
+
+
+def test_mesh_error_unavailable_without_model_and_never_zero(tmp_path):
+    from gaip_blender.errors import InputError
+
     pose = random_pose(3, np.random.default_rng(5))
     assert metrics.mesh_error(pose, pose) is None
-    with pytest.raises(NotImplementedError):
-        metrics.mesh_error(pose, pose, smpl_model="basicModel_neutral.pkl")
+    assert metrics.aggregate([metrics.sequence_metrics(pose, pose)])["mesh_cm"] is None
+    (tmp_path / "basicModel_neutral.pkl").write_bytes(b"x")
+    with pytest.raises(InputError, match="only .npz"):
+        metrics.mesh_error(pose, pose, smpl_model=tmp_path / "basicModel_neutral.pkl")
