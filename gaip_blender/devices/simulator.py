@@ -106,7 +106,8 @@ class Simulator:
     def __init__(self, ori, acc, fps=60.0, protocol="witmotion", rate=60.0, drop=0.0, garbage=0.0, seed=None,
                  noise_deg=0.2, acc_noise=0.05, calibration_phase=True, hold_s=3.0, tpose_s=3.0,
                  held=DEFAULT_HELD, hold_alignment="model", shared_heading=True, loop=False, quat_order="wxyz",
-                 link_dir=None, sensor_labels=IMU_NAMES, bad_gravity=(), moving_in_hold=(), keep_log=False):
+                 link_dir=None, sensor_labels=IMU_NAMES, bad_gravity=(), moving_in_hold=(), keep_log=False,
+                 valid=None):
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol must be one of {PROTOCOLS}, not {protocol!r}")
         ori = np.asarray(ori, dtype=np.float64)
@@ -132,6 +133,8 @@ class Simulator:
         self.R_BS = random_rotations(self.rng, self.n_sensors)
         headings = self.rng.uniform(-np.pi, np.pi, size=1 if shared_heading else self.n_sensors)
         self.R_GI = np.stack([imu_world_to_model(h) for h in np.broadcast_to(headings, (self.n_sensors,))])
+        # samples the source marks invalid are not sent (a drop-out of the original recording)
+        self._valid = None if valid is None else np.asarray(valid, bool).reshape(ori.shape[:2])
         self._q_motion = matrix_to_quat(ori)
         self._acc_motion = acc
         calib = (hold_s, tpose_s) if calibration_phase else (0.0, 0.0)
@@ -145,6 +148,7 @@ class Simulator:
         names = [f"imu{i}" for i in range(n_ports)] if protocol == "witmotion" else ["hub0"]
         self.ports = [_Port(os.path.join(link_dir, nm) if link_dir else None) for nm in names]
         self.port_labels = list(self.sensor_labels) if protocol == "witmotion" else ["hub"]
+        self.port_rates = [self.rate] * n_ports
         self.samples_sent = np.zeros(self.n_sensors, np.int64)
         self.samples_dropped = np.zeros(self.n_sensors, np.int64)
         self.garbage_events = 0
@@ -203,6 +207,14 @@ class Simulator:
                 r_ms[s] = axis_angle_to_matrix(np.array([0.0, 0.6 * np.sin(2.0 * t), 0.0])) @ r_ms[s]
         return r_ms, a
 
+    def source_valid(self, t):
+        """(S,) bool: does the source recording have a sample for each sensor at time t."""
+        motion = self.phases[-1]
+        if self._valid is None or motion[0] != "motion" or t < motion[1]:
+            return np.ones(self.n_sensors, bool)
+        i = min(int(round((t - motion[1]) * self.fps)), len(self._valid) - 1)
+        return self._valid[i]
+
     def measure(self, t):
         """Raw sensor readings at time t: (quat (S,4) sensor -> IMU world, f_sensor (S,3) m/s^2 with gravity)."""
         r_ms, a_m = self.truth_model_frame(t)
@@ -219,16 +231,23 @@ class Simulator:
         return matrix_to_quat(r_is), f, r_is
 
     # -- bytes
+    def port_sensors(self, port):
+        return [port] if self.protocol == "witmotion" else list(range(self.n_sensors))
+
     def frame_bytes(self, t):
-        """Per-port bytes for the sensors' samples at time t (drops and garbage applied)."""
+        """Per-port bytes for every sensor's sample at time t (drops and garbage applied)."""
+        return [self.port_bytes(p, t) for p in range(len(self.ports))]
+
+    def port_bytes(self, port, t):
         quat, f, r_is = self.measure(t)
-        out = [b""] * len(self.ports)
-        for s in range(self.n_sensors):
+        present = self.source_valid(t)
+        out = b""
+        for s in self.port_sensors(port):
             gyro = np.zeros(3)
             if self._prev_r[s] is not None:
-                gyro = np.degrees(matrix_to_axis_angle(self._prev_r[s].T @ r_is[s])) * self.rate
+                gyro = np.degrees(matrix_to_axis_angle(self._prev_r[s].T @ r_is[s])) * self.port_rates[port]
             self._prev_r[s] = r_is[s]
-            if self.drop and self.rng.random() < self.drop:
+            if not present[s] or (self.drop and self.rng.random() < self.drop):
                 self.samples_dropped[s] += 1
                 continue
             if self.protocol == "witmotion":
@@ -241,7 +260,7 @@ class Simulator:
             self.samples_sent[s] += 1
             if self.log is not None:
                 self.log.append((t, s, quat[s], f[s]))
-            out[s if self.protocol == "witmotion" else 0] += data
+            out += data
         return out
 
     def _spoil(self, data):
@@ -277,25 +296,33 @@ class Simulator:
         return None if self.started_at is None else time.perf_counter() - self.started_at
 
     def _run(self):
-        wall = self.started_at = time.perf_counter()
-        t = 0.0
-        while not self._stop.is_set():
-            delay = wall - time.perf_counter()
+        """Each port on its own clock: WitMotion sensors are independent devices with their own phase
+        (and rate, after a config write); the GAIP hub sends all sensors of an instant together."""
+        start = self.started_at = time.perf_counter()
+        n_ports = len(self.ports)
+        phase = self.rng.uniform(0, 1.0 / self.rate, n_ports) if n_ports > 1 else np.zeros(1)
+        t = [float(x) for x in phase]
+        wall = [start + x for x in phase]
+        done = [False] * n_ports
+        while not self._stop.is_set() and not all(done):
+            i = min((k for k in range(n_ports) if not done[k]), key=wall.__getitem__)
+            delay = wall[i] - time.perf_counter()
             if delay > 0 and self._stop.wait(delay):
                 break
             if delay < -0.5:            # we were suspended: skip ahead instead of bursting
-                wall = time.perf_counter()
-            if t > self.duration:
+                wall[i] = time.perf_counter()
+            if t[i] > self.duration:
                 if not self.loop:
-                    break
-                t = 0.0
+                    done[i] = True
+                    continue
+                t[i] -= self.duration
             with self._lock:
-                for i, (port, data) in enumerate(zip(self.ports, self.frame_bytes(t))):
-                    port.write(data)
-                    self._host_bytes(i, port.read_host_bytes())
-            step = 1.0 / self.rate
-            t += step
-            wall += step
+                port = self.ports[i]
+                port.write(self.port_bytes(i, t[i]))
+                self._host_bytes(i, port.read_host_bytes())
+            step = 1.0 / self.port_rates[i]
+            t[i] += step
+            wall[i] += step
         self.finished.set()
 
     def _host_bytes(self, port, data):
@@ -306,7 +333,7 @@ class Simulator:
             if reg == witmotion.REG_RATE:
                 hz = {v: k for k, v in witmotion.RATE_CODES.items()}.get(value)
                 if hz:
-                    self.rate = float(hz)
+                    self.port_rates[port] = float(hz)
 
     def __enter__(self):
         return self.open()
