@@ -51,6 +51,25 @@ TRAIN_DEFAULTS = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv
                   "log_every": 20, "val_every": 200, "ckpt_every": 100}
 
 
+def apply_overrides(cfg, items):
+    """'section.key=value' pairs (value parsed as JSON, else kept as a string) -> a new config."""
+    cfg = json.loads(json.dumps(cfg))
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or "." not in key:
+            raise SystemExit(f"--set {item!r}: expected section.key=value")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        node = cfg
+        *path, last = key.split(".")
+        for k in path:
+            node = node.setdefault(k, {})
+        node[last] = value
+    return cfg
+
+
 def train_settings(cfg):
     return {**TRAIN_DEFAULTS, **cfg["train"]}
 
@@ -216,9 +235,11 @@ def main(argv=None):
                     help="train on N synthetic clips instead of the corpus (smoke tests)")
     ap.add_argument("--steps", type=int, help="stop after this many steps in total (smoke tests)")
     ap.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config entry, e.g. model.use_sgc=false (ablations); JSON values")
     args = ap.parse_args(argv)
 
-    cfg = load_config(args.config)
+    cfg = apply_overrides(load_config(args.config), args.set)
     tc = train_settings(cfg)
     out_dir = Path(args.out or Path("runs") / cfg["name"])
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -92,3 +92,32 @@ def test_killed_run_resumes_to_the_same_weights(tmp_path):
     assert steps == sorted(set(steps))                 # no rows duplicated by the restart
     run = json.loads((b / "run.json").read_text())
     assert run["config"]["name"] == "tiny"
+
+
+@pytest.mark.parametrize("config", ["cpu", "paper", "tiny", "transpose", "dip"])
+def test_every_config_builds_a_model_that_trains(config):
+    torch.set_num_threads(1)
+    cfg = load_config(f"models/configs/{config}.json")
+    tc = train_settings(cfg)
+    model = build_model(cfg["model"])
+    disc = Discriminator(**cfg.get("disc", {})) if tc["use_adv"] else None
+    opt_g = torch.optim.Adam(model.parameters(), lr=1e-3)
+    opt_d = torch.optim.Adam(disc.parameters(), lr=1e-3) if disc else None
+    clips = [prepare(c) for c in synthetic_clips(1, 20, 0)]
+    batch = WindowSampler(clips, 16, 16, 1, 0).next()
+    n_pre = int(tc["pretrain_steps"] > 0)
+    for step in range(n_pre + 1):     # one pretraining step (if the config has that phase), one joint
+        parts = train_step(model, disc, opt_g, opt_d, batch, step, n_pre, tc)
+        assert all(torch.isfinite(v) for k, v in parts.items() if k != "d_stepped")
+    assert ("loss_adv" in parts) == tc["use_adv"] and ("loss_pos" in parts) == tc["use_pos_loss"]
+
+
+def test_ablation_switches_change_the_network():
+    from models.train import apply_overrides
+    cfg = load_config(TINY)
+    n = lambda c: sum(p.numel() for p in build_model(c["model"]).parameters())  # noqa: E731
+    full = n(cfg)
+    assert n(apply_overrides(cfg, ["model.use_sgc=false"])) < full            # V1: no s-GC layers
+    uni = build_model(apply_overrides(cfg, ["model.uni_adjacency=true"])["model"])
+    assert uni.r_p.sgc[0].num_kernels == 1 and build_model(cfg["model"]).r_p.sgc[0].num_kernels == 3
+    assert apply_overrides(cfg, ["train.use_adv=false"])["train"]["use_adv"] is False
