@@ -18,11 +18,13 @@ import re
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from .errors import GaipError, InputError
 from .fk import forward_kinematics
+from .rotations import geodesic_angle
 from .imu_synth import ACC_N, synthesize_from_fk
 from .skeleton import IMU_MIRROR_PERM, MIRROR_PERM, REST_OFFSETS
 
@@ -63,12 +65,9 @@ def describe(rel, motion=None):
         subject = f"hdm05:{m.group(1)}" if m else None
     if subject is None:
         subject = (getattr(motion, "subject", "") or (parts[-2] if len(parts) > 1 else name))
-    if source.startswith("cmu"):
-        licence = CMU_LICENCE
-    elif source == "hdm05":
-        licence = HDM05_LICENCE
-    else:
-        licence = getattr(motion, "licence", "") or "unknown"
+    licence = getattr(motion, "licence", "") or ""
+    if not licence or licence == "unknown":
+        licence = CMU_LICENCE if source.startswith("cmu") else HDM05_LICENCE if source == "hdm05" else "unknown"
     return source or "user", subject, licence
 
 
@@ -94,6 +93,30 @@ def code_version():
 
 
 # ---------------------------------------------------------------- one clip
+STEP_LIMIT_DEG = 30.0   # a joint turning more than this in one 60 fps frame (1800 deg/s) is a jump
+TRANS_LIMIT_M = 0.15    # the root moving more than this in one frame (9 m/s) is a jump
+EDGE_SEARCH = 60        # frames searched for jumps at each end of a clip
+
+
+def joint_steps(local_rots, trans):
+    """Per-step (T-1,) largest joint rotation (degrees) and root displacement (m) between frames."""
+    ang = np.degrees(geodesic_angle(local_rots[:-1], local_rots[1:]).max(axis=-1))
+    return ang, np.linalg.norm(np.diff(trans, axis=0), axis=-1)
+
+
+def trim_edges(local_rots, trans, search=EDGE_SEARCH):
+    """(start, stop) that drop the T-pose/reference frames and jumps some sources have at their ends
+    (cmu-daz and cmu-cc start with a T-pose; several cmu-expmap clips start with a rest line)."""
+    T = len(local_rots)
+    ang, move = joint_steps(local_rots, trans)
+    jump = np.flatnonzero((ang > STEP_LIMIT_DEG) | (move > TRANS_LIMIT_M))
+    edge = min(search, (T - 1) // 2)  # a short clip splits into a head and a tail half
+    head = jump[jump < edge]
+    tail = jump[jump >= T - 1 - edge]
+    start = int(head.max()) + 1 if len(head) else 0
+    tail = tail[tail >= start]
+    stop = int(tail.min()) + 1 if len(tail) else T
+    return start, stop
 def clip_arrays(motion, offsets=REST_OFFSETS):
     """SmplMotion -> dict of float32 arrays (the cache's per-clip content)."""
     glob, pos = forward_kinematics(motion.local_rots, motion.trans, offsets=offsets)
@@ -282,12 +305,14 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
 
 def _build_one(path, rel, cid, out, loader, mirror, st, version):
     motion = loader(path)
-    T = int(np.shape(motion.local_rots)[0])
-    if T < 2 * ACC_N + 1:
-        raise InputError(f"only {T} frames (need {2 * ACC_N + 1})", path=path)
     if abs(float(motion.fps) - 60.0) > 1e-6:
         raise InputError(f"loader returned {motion.fps} fps, the cache is 60 fps", path=path)
-    arrays = clip_arrays(motion)
+    local, trans = np.asarray(motion.local_rots), np.asarray(motion.trans)
+    start, stop = trim_edges(local, trans) if len(local) > 1 else (0, len(local))
+    T = stop - start
+    if T < 2 * ACC_N + 1:
+        raise InputError(f"only {T} usable frames (need {2 * ACC_N + 1})", path=path)
+    arrays = clip_arrays(SimpleNamespace(local_rots=local[start:stop], trans=trans[start:stop], fps=60.0))
     bad = [k for k, v in arrays.items() if not np.isfinite(v).all()]
     if bad:
         raise InputError("non-finite values after synthesis", path=path, field=bad[0])
@@ -296,8 +321,11 @@ def _build_one(path, rel, cid, out, loader, mirror, st, version):
         mirrored = mirror_clip(arrays)
         _save_npz(out / "clips" / f"{cid}__mirror.npz", {k: mirrored[k] for k in ARRAYS})
     source, subject, licence = describe(rel, motion)
+    steps = joint_steps(local[start:stop], trans[start:stop])[0]
     return {"id": cid, "file": rel, "source": source, "subject": subject, "split": split_of(source, subject),
             "frames": T, "minutes": round(T / 60.0 / 60.0, 4), "licence": licence, "fps": 60.0,
+            "trimmed": [start, len(local) - stop], "max_step_deg": round(float(steps.max(initial=0)), 1),
+            "max_acc": round(float(np.linalg.norm(arrays["acc"], axis=-1).max()), 1),
             "name": getattr(motion, "name", "") or Path(rel).stem,
             "src_size": st.st_size, "src_mtime_ns": st.st_mtime_ns, "code_version": version}
 

@@ -201,3 +201,42 @@ def test_load_clips_splits_and_mirror(tree, tmp_path):
     assert np.array_equal(s["acc"], m["acc"])
     with pytest.raises(InputError, match="manifest"):
         load_clips(tmp_path / "nothing", "train")
+
+
+def test_trim_edges_drops_tpose_start_and_end_jump():
+    from gaip_blender.corpus import trim_edges
+    m = analytic_motion(200, 2)
+    assert trim_edges(m.local_rots, m.trans) == (0, 200)
+    local, trans = m.local_rots.copy(), m.trans.copy()
+    local[0] = np.eye(3)  # a T-pose reference frame in front of the motion ...
+    local[1] = R.axis_angle_to_matrix(0.5 * R.matrix_to_axis_angle(local[2]))  # ... and a blend frame
+    local[1, 16] = R.axis_rotation("Z", 1.2)
+    trans[-1] += 0.5  # the root jumps on the last frame
+    start, stop = trim_edges(local, trans)
+    assert (start, stop) == (2, 199)
+    local[100, 18] = R.axis_rotation("X", np.pi)  # a flip in the middle is kept (reported, not cut)
+    assert trim_edges(local, trans) == (2, 199)
+
+
+def test_build_trims_and_reports_quality(tree, tmp_path):
+    def loader(path):
+        m = fake_loader(path)
+        m.local_rots[0] = np.eye(3)
+        m.local_rots[0, 0] = R.axis_rotation("Y", 2.0)  # first frame far from the second
+        return m
+    manifest = build_corpus(tree, tmp_path / "c", loader=loader, lister=fake_lister, stream=io.StringIO())
+    for c in manifest["clips"]:
+        assert c["trimmed"] == [1, 0]
+        assert c["frames"] == int((tree / c["file"]).read_text().split()[1]) - 1
+        assert 0 < c["max_step_deg"] < 30 and c["max_acc"] > 0
+
+
+def test_trim_edges_on_a_short_clip_cuts_the_near_end():
+    from gaip_blender.corpus import trim_edges
+    m = analytic_motion(40, 3)
+    local = m.local_rots.copy()
+    local[-3:, 18] = R.axis_rotation("X", np.pi / 2)  # jump two frames before the end
+    assert trim_edges(local, m.trans) == (0, 37)
+    local = m.local_rots.copy()
+    local[:3, 18] = R.axis_rotation("X", np.pi / 2)
+    assert trim_edges(local, m.trans) == (3, 40)
