@@ -66,8 +66,9 @@ class Engine:
         return out[0], (out[1] if len(out) > 1 else None)
 
     # -- whole takes -----------------------------------------------------------------------------
-    def solve(self, ori, acc, valid=None, mode="offline"):
-        ori, acc, filled = self._prepare(ori, acc, valid)
+    def solve(self, ori, acc, valid=None, mode="offline", source=None):
+        """source: file name for error messages."""
+        ori, acc, filled = self._prepare(ori, acc, valid, source)
         if mode == "offline":
             pose, joints = self._offline(ori, acc)
         elif mode == "online":
@@ -85,12 +86,13 @@ class Engine:
     def stream(self):
         return OnlineStream(self)
 
-    def _prepare(self, ori, acc, valid):
+    def _prepare(self, ori, acc, valid, source=None):
         ori = np.asarray(ori)
         acc = np.asarray(acc)
         if ori.ndim != 4 or ori.shape[1:] != (6, 3, 3) or acc.shape != ori.shape[:2] + (3,):
-            raise InputError(f"expected ori (T,6,3,3) and acc (T,6,3), got {ori.shape} and {acc.shape}")
-        res = fill_invalid(ori, acc, valid)
+            raise InputError(f"expected ori (T,6,3,3) and acc (T,6,3), got {ori.shape} and {acc.shape}",
+                             path=source)
+        res = fill_invalid(ori, acc, valid, source)
         return (np.ascontiguousarray(res.ori, dtype=np.float32),
                 np.ascontiguousarray(res.acc, dtype=np.float32), res.filled)
 

@@ -97,7 +97,7 @@ def evaluate(engine, items, args, realism, log=print):
     for i, (path, kind) in enumerate(items, 1):
         try:
             name, ori, acc, valid, gt = load_sequence(path, kind, args, realism, engine.fps)
-            sol = engine.solve(ori, acc, valid, mode=args.mode)
+            sol = engine.solve(ori, acc, valid, mode=args.mode, source=path)
             m = M.sequence_metrics(sol.pose, gt, fps=engine.fps, smpl_model=args.smpl_model)
             entry = {"name": name, "source": str(path), "frames": int(len(gt)),
                      "filled_samples": int(sol.filled.sum()), **m}

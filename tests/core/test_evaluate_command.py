@@ -102,14 +102,29 @@ def test_bad_model_stops_before_any_work(tmp_path, capsys):
     assert rc == 1 and "not found" in capsys.readouterr().err
 
 
+def _mocap_clip():
+    repo = Path(__file__).resolve().parents[2]
+    found = sorted(repo.glob("tests/fixtures/**/*.bvh"))
+    corpus = repo.parent / "shared" / "data" / "mocap" / "cmu-daz" / "salsa" / "10.bvh"
+    return found[0] if found else (corpus if corpus.is_file() else None)
+
+
 def test_mocap_source_synthesises_imus(tmp_path, tiny_model):  # noqa: F811
     motion = pytest.importorskip("gaip_blender.motion")
-    fixtures = sorted(Path(__file__).resolve().parents[1].glob("fixtures/**/*.bvh"))
-    if not fixtures:
-        pytest.skip("no mocap fixture")
+    if not hasattr(motion, "load_smpl_motion"):
+        pytest.skip("mocap readers not there")
+    clip = _mocap_clip()
+    if clip is None:
+        pytest.skip("no mocap clip (tests/fixtures or the shared corpus)")
     out = tmp_path / "m.json"
-    rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(fixtures[0]), "--json", str(out)])
+    rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(clip), "--noise", "light",
+               "--json", str(out)])
     assert rc == 0
     res = json.loads(out.read_text())
-    clip = motion.load_smpl_motion(fixtures[0])
-    assert res["frames"] == len(clip.local_rots) and res["metrics"]["ang_deg"]["mean"] > 0
+    gt = motion.load_smpl_motion(clip)
+    assert res["frames"] == len(gt.local_rots) and res["metrics"]["ang_deg"]["mean"] > 0
+    # same seed rule as `synth`: the run is reproducible
+    out2 = tmp_path / "m2.json"
+    main(["evaluate", "--model", str(tiny_model[0]), "--source", str(clip), "--noise", "light",
+          "--json", str(out2)])
+    assert json.loads(out2.read_text())["metrics"] == res["metrics"]
