@@ -55,6 +55,11 @@ def _table(title, pooled, swaps, n_clips, frames, out):
         out.write(f"twist {t:<10} error median {np.median(v):.2f} p95 {np.percentile(v, 95):.2f} "
                   f"max {v.max():.2f} deg; source twist range p95 {np.percentile(r, 95):.1f} deg  "
                   f"{'ok' if ok else 'FAIL'}\n")
+    for h, axis in (("knee", "x"), ("elbow", "y")):
+        v = np.concatenate(pooled[f"hinge_{h}"]) if pooled[f"hinge_{h}"] else np.zeros(0)
+        if v.size:
+            out.write(f"anatomy: {h} flexion (>30 deg) about SMPL {axis}: median |cos| {np.median(v):.2f}, "
+                      f"p5 {np.percentile(v, 5):.2f} (1 = pure hinge; checks absolute twist)\n")
     return ok_all
 
 

@@ -59,6 +59,17 @@ def check_motion(src, smap, fps=60.0):
             d_src = _point(p_src, b, idx) - _point(p_src, a, idx)
             errs.append(np.degrees(angle_between(d_out, d_src)))
         out[f"dir_{name}"] = np.concatenate(errs)
+    # anatomy, independent of the source's conventions: SMPL knees flex about +x and elbows about
+    # -y (left) / +y (right) in the palms-down T-pose; |cos| of the local axis with that axis
+    from ..rotations import matrix_to_axis_angle
+    for name, specs in (("knee", ((4, 0), (5, 0))), ("elbow", ((18, 1), (19, 1)))):
+        vals = []
+        for j, ax in specs:
+            aa = matrix_to_axis_angle(local[hit][:, j])
+            n = np.linalg.norm(aa, axis=-1)
+            sel = n > np.radians(30)
+            vals.append(np.abs(aa[sel, ax]) / n[sel])
+        out[f"hinge_{name}"] = np.concatenate(vals)
     swaps = 0
     for l, r in PAIRS:
         s_src = p_src[:, idx[l]] - p_src[:, idx[r]]

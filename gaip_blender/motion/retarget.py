@@ -200,9 +200,6 @@ def retarget(src, smap, keep=False):
                 ref_name = "synthesized"
     if rest == "synthesize":
         ref_name = "synthesized"
-    if ref_name == "synthesized":
-        from .synth_tpose import synthesize_reference
-        ref_g, ref_p = synthesize_reference(src, idx, marks, glob, pos, A)
 
     gw = np.einsum("ij,tkjl->tkil", A, glob)   # A @ G
     pw = pos @ A.T
@@ -210,17 +207,21 @@ def retarget(src, smap, keep=False):
     ref_pw = ref_p @ A.T
     targets = _targets(idx)
     drivers = _drivers(idx)
-    q = reference_rotations(ref_pw, idx, targets)
-    imu = [18, 19, 4, 5, 15, 0]
-    ref_max = float(np.degrees(np.max(np.linalg.norm(matrix_to_axis_angle(q[imu]), axis=-1))))
+    if ref_name == "synthesized":
+        from .synth_tpose import synthesize_constants
+        consts = synthesize_constants(gw, pw, idx, targets, drivers, SMPL_REST, MAIN_CHILD)
+        ref_max = float("nan")
+    else:
+        q = reference_rotations(ref_pw, idx, targets)
+        consts = {j: ref_gw[kk].T @ q[j] for j, kk in drivers.items()}  # source-local -> SMPL bone
+        imu = [18, 19, 4, 5, 15, 0]
+        ref_max = float(np.degrees(np.max(np.linalg.norm(matrix_to_axis_angle(q[imu]), axis=-1))))
 
     out = np.empty((T, 24, 3, 3))
     done = np.zeros(24, bool)
     for j in range(24):
         if j in drivers:
-            kk = drivers[j]
-            m = ref_gw[kk].T @ q[j]              # constant: source-local -> SMPL bone frame
-            g = gw[:, kk] @ m
+            g = gw[:, drivers[j]] @ consts[j]
             if j in targets and j not in (3, 6, 9):
                 a, b = targets[j]
                 g = _swing_fix(g, SMPL_REST[MAIN_CHILD[j]] - SMPL_REST[j], pw[:, b] - pw[:, a])
