@@ -150,7 +150,7 @@ class OnlineStream:
         self.pushed = 0  # frames entered into the window
         self.skipped = 0  # frames dropped before every sensor had been valid once
         self.filled = self.holder.filled  # (6,) sensors held in the last pushed frame
-        self.last_frame = None  # index (in pushed frames) of the last pose returned
+        self.last_frame = None  # index of the frame (counting every push() call) of the last pose returned
         self.last_joints = None
 
     def _write(self, ori, acc):
@@ -180,10 +180,9 @@ class OnlineStream:
             return None
         self._write(ori, acc)
         self.pushed += 1
-        frame = self.pushed - 1 - op.LATENCY
-        if frame < 0:
+        if self.pushed - 1 - op.LATENCY < 0:
             return None
-        self.last_frame = frame
+        self.last_frame = self.skipped + self.pushed - 1 - op.LATENCY
         return self._evaluate()
 
     def flush(self):
@@ -199,9 +198,10 @@ class OnlineStream:
             self._write(last_ori, last_acc)
             frame = t - op.LATENCY
             if frame >= first:
-                self.last_frame = frame
+                self.last_frame = self.skipped + frame
                 out.append(self._evaluate())
         self.pushed = 0  # the stream is finished; a new push starts a new take
+        self.skipped = 0
         self.holder = SampleHolder()
         self.filled = self.holder.filled
         return out

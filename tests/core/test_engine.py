@@ -195,6 +195,11 @@ def test_stream_waits_for_every_sensor(tiny_model):
     valid[1] = False
     assert stream.push(ori[0], acc[0], valid) is None
     assert stream.skipped == 1 and stream.pushed == 0
+    # it starts at the next frame; poses are numbered by push() call
+    out = [stream.push(ori[t], acc[t]) for t in range(1, 20)]
+    assert out[:5] == [None] * 5 and out[5] is not None and stream.last_frame == 19 - 5
+    direct = eng.solve_online(ori[1:], acc[1:])
+    assert np.abs(out[-1] - direct[13]).max() < 1e-5
 
 
 def test_joint_output_matches_fk_of_pose(tiny_model):
