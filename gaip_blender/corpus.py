@@ -292,7 +292,7 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
     for stale in (out / "clips").glob("*.npz"):
         if stale.stem not in keep:
             stale.unlink()
-    manifest = {"version": VERSION, "code_version": version, "root": str(root), "val_subjects": list(VAL_SUBJECTS),
+    manifest = {"version": VERSION, "code_version": version, "root": str(root.resolve()), "val_subjects": list(VAL_SUBJECTS),
                 "mirror": bool(mirror), "include_deepmimic": bool(include_deepmimic),
                 "built": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "clips": clips, "skipped": skipped,
                 "totals": totals(clips)}
