@@ -53,19 +53,34 @@ def plan(sources, out, lister):
     return result
 
 
-def write_take(motion, target, seed, realism, overwrite=False, source_file=None):
-    """Synthesise and write one take; returns the number of frames."""
+def write_take(motion, target, seed, realism, overwrite=False, source_file=None, trim=True):
+    """Synthesise and write one take; returns the number of frames.
+
+    trim drops a T-pose/reference frame or jump at either end (as the corpus does), so the take
+    holds no acceleration spike that the body never made; metadata["trimmed"] says how many frames.
+    """
+    from types import SimpleNamespace
+
     import numpy as np
 
+    from ..corpus import trim_edges
     from ..imu_synth import ACC_N, site_offsets, synthesize
     from ..rotations import matrix_to_quat
     from ..skeleton import IMU_NAMES
     from ..takefile import TakeWriter, identity_calibration
+    full = len(motion.local_rots)
+    start, stop = trim_edges(motion.local_rots, motion.trans) if trim and full > 1 else (0, full)
+    if stop - start < 2:
+        raise InputError(f"only {stop - start} usable frames after trimming jumps at the ends",
+                         path=source_file or target)
+    info = motion
+    motion = SimpleNamespace(local_rots=motion.local_rots[start:stop], trans=motion.trans[start:stop], fps=motion.fps)
     ori, acc = synthesize(motion, rng=seed, realism=realism)
     T = len(ori)
     meta = {"generator": "python -m gaip_blender synth", "source_file": str(source_file or ""),
-            "name": getattr(motion, "name", ""), "source": getattr(motion, "source", ""),
-            "subject": getattr(motion, "subject", ""), "licence": getattr(motion, "licence", ""),
+            "name": getattr(info, "name", ""), "source": getattr(info, "source", ""),
+            "subject": getattr(info, "subject", ""), "licence": getattr(info, "licence", ""),
+            "trimmed": [start, full - stop], "source_first_frame_60fps": start,
             "seed": seed, "noise": realism.as_dict(), "acc_difference_n": ACC_N,
             "site_offsets": site_offsets().tolist()}
     target.parent.mkdir(parents=True, exist_ok=True)

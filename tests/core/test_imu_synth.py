@@ -201,3 +201,16 @@ def test_synth_plan(tmp_path):
         plan([src], tmp_path / "one.gtake", lister)
     with pytest.raises(InputError, match="no such"):
         plan([tmp_path / "missing.bvh"], tmp_path / "o", lister)
+
+
+def test_synth_take_drops_a_tpose_first_frame(tmp_path):
+    from gaip_blender.commands.synth import write_take
+    from gaip_blender.takefile import read_take
+    m = wiggle(T=100)
+    m.local_rots[0] = np.eye(3)
+    m.local_rots[0, 16] = R.axis_rotation("Z", 1.5)  # reference frame far from the motion
+    write_take(m, tmp_path / "t.gtake", seed=0, realism=Realism())
+    take = read_take(tmp_path / "t.gtake")
+    assert len(take) == 99 and take.metadata["trimmed"] == [1, 0]
+    assert np.abs(take.gt_pose - m.local_rots[1:]).max() < 1e-6
+    assert np.abs(take.acc).max() < 50  # no spike from the discarded jump
