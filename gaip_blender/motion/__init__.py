@@ -84,7 +84,8 @@ _SKIP = ("cmu-daz/standard.bvh",)  # the source's rest skeleton, not a take
 
 
 def iter_motion_files(root):
-    """Supported motion files under root (sorted). Expmap CSVs are the .txt files below a skeleton.json."""
+    """Supported motion files under root (sorted): .bvh, .amc, and the expmap .txt files below a
+    skeleton.json. DeepMimic clips are not listed (not supported)."""
     root = Path(root)
     if root.is_file():
         yield root
@@ -100,6 +101,4 @@ def iter_motion_files(root):
             yield p
         elif ext == ".txt":
             if any(r in p.parents for r in expmap_roots):
-                yield p
-            elif "deepmimic" in p.as_posix():
                 yield p

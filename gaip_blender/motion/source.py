@@ -49,7 +49,7 @@ class SourceMotion:
             glob[:, j] = glob[:, p] @ local[:, j]
             off = self.joint_pos_override.get(j)
             off = self.offsets[j] if off is None else off
-            pos[:, j] = pos[:, p] + np.einsum("tij,...j->ti", glob[:, p], off)
+            pos[:, j] = pos[:, p] + np.einsum("tij,tj->ti", glob[:, p], np.broadcast_to(off, (T, 3)))
         return glob, pos
 
     def rest_pose(self):

@@ -9,7 +9,8 @@ the joint's own frame (averaged over the clip) and the body's forward direction 
 joint's frame, averaged over the clip (knees, feet, thumbs and the trunk face forward on average).
 Rigs almost always align anatomical directions with a local axis, so each estimate is snapped to the
 nearest local axis when it lies within 30 degrees of one (cmu-cc: +y along the bone, +z forward).
-The pelvis uses its hip line instead of the bone axis; the head uses the clip's mean up direction.
+The pelvis uses its hip line instead of the bone axis; the head uses the clip's mean up direction;
+the feet use the vertical as second axis (they point forward); wrists copy the forearm.
 """
 import numpy as np
 
@@ -48,7 +49,16 @@ def synthesize_constants(gw, pw, idx, targets, drivers, smpl_rest, main_child):
     m = {}
     for j, k in drivers.items():
         g = gw[:, k]
-        if j == 0:
+        if j in (20, 21):
+            continue  # wrists copy the forearm (below)
+        if j in (7, 8) and j in targets:
+            # the foot points forward, so its second axis is the vertical instead
+            a, b = targets[j]
+            prim = _snap(_mean_local(g, pw[:, b] - pw[:, a]))
+            sec = _snap(_mean_local(g, np.broadcast_to(up, (T, 3))), exclude=prim)
+            f_src = frame_from(prim, sec)
+            f_smpl = frame_from(smpl_rest[main_child[j]] - smpl_rest[j], up)
+        elif j == 0:
             prim = _snap(_mean_local(g, lat))
             sec = _snap(_mean_local(g, np.broadcast_to(up, (T, 3))), exclude=prim)
             f_src = frame_from(prim, sec)
@@ -68,4 +78,9 @@ def synthesize_constants(gw, pw, idx, targets, drivers, smpl_rest, main_child):
                 d = up  # the synthetic T-pose keeps the spine upright; the trunk swing follows the source
             f_smpl = frame_from(d, z)
         m[j] = f_src @ f_smpl.T
+    for w, e in ((20, 18), (21, 19)):
+        if w in drivers and e in m and drivers[w] == drivers[e]:
+            m[w] = m[e]
+        elif w in drivers:
+            m[w] = m.get(e, np.eye(3))
     return m
