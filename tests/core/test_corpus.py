@@ -240,3 +240,25 @@ def test_trim_edges_on_a_short_clip_cuts_the_near_end():
     local = m.local_rots.copy()
     local[:3, 18] = R.axis_rotation("X", np.pi / 2)
     assert trim_edges(local, m.trans) == (3, 40)
+
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
+
+
+@pytest.mark.skipif(not FIXTURES.is_dir(), reason="mocap fixtures not present")
+def test_cli_build_on_real_fixture_clips(tmp_path, capsys):
+    from gaip_blender.__main__ import main
+    out = tmp_path / "cache"
+    assert main(["corpus", "build", "--root", str(FIXTURES), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "clips built" in text and "train" in text
+    clips = load_clips(out, None)
+    assert len(clips) >= 3
+    for c in clips:
+        glob, pos = forward_kinematics(c["pose"], c["trans"])
+        assert np.abs(pos - c["joints"]).max() < 1e-4
+        assert np.abs(glob[:, list(IMU_JOINTS)] - c["ori"]).max() < 1e-5
+        assert np.isfinite(c["acc"]).all() and np.linalg.norm(c["acc"], axis=-1).max() < 200
+    assert main(["corpus", "info", str(out)]) == 0
+    assert main(["corpus", "build", "--root", str(FIXTURES), "--out", str(out)]) == 0
+    assert f"0 clips built, {len(clips)} unchanged" in capsys.readouterr().out

@@ -214,3 +214,25 @@ def test_synth_take_drops_a_tpose_first_frame(tmp_path):
     assert len(take) == 99 and take.metadata["trimmed"] == [1, 0]
     assert np.abs(take.gt_pose - m.local_rots[1:]).max() < 1e-6
     assert np.abs(take.acc).max() < 50  # no spike from the discarded jump
+
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
+
+
+@pytest.mark.skipif(not FIXTURES.is_dir(), reason="mocap fixtures not present")
+def test_cli_synth_on_real_fixture_clips(tmp_path, capsys):
+    from gaip_blender.__main__ import main
+    from gaip_blender.takefile import read_take
+    out = tmp_path / "takes"
+    assert main(["synth", str(FIXTURES), "--out", str(out), "--seed", "5"]) == 0
+    takes = sorted(out.rglob("*.gtake"))
+    assert len(takes) >= 3
+    for path in takes:
+        take = read_take(path)
+        glob, _ = forward_kinematics(take.gt_pose, take.gt_trans)
+        # clean synthesis: the raw quaternion is the model-frame orientation of the IMU joint
+        assert np.abs(R.quat_to_matrix(take.quat) - glob[:, list(IMU_JOINTS)]).max() < 1e-4
+        assert take.calibration["method"] == "identity" and take.complete
+    assert main(["synth", str(FIXTURES), "--out", str(out)]) == 1  # refuses to overwrite
+    assert "already exists" in capsys.readouterr().err
+    assert main(["synth", str(FIXTURES), "--out", str(out), "--noise", "loud=3"]) == 1
