@@ -152,11 +152,14 @@ def main(argv=None):
         t0 = time.time()
         extra["metrics"] = evaluate(out, card_path, cache, split)
         extra["metrics"]["seconds"] = round(time.time() - t0, 1)
+        from .bench import ort_speed
+        extra["speed"] = {**ort_speed(out), "threads": 1, "onnxruntime": __import__("onnxruntime").__version__,
+                          "note": "online = one 26-frame window, batch 1; offline = one 3600-frame sequence"}
         write_card(out, card_path, version=args.version, name="gaip", fps=IO_SPEC["fps"], **extra)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, sha256 {sha256(out)[:12]}...) and {card_path}")
     print(f"parity torch vs onnxruntime (max abs diff): {par}")
     if "metrics" in extra:
-        print(json.dumps(extra["metrics"], indent=2))
+        print(json.dumps({"metrics": extra["metrics"], "speed": extra["speed"]}, indent=2))
     return 0
 
 

@@ -75,9 +75,13 @@ def train_settings(cfg):
 
 
 def git_commit():
+    """HEAD, with "+dirty" when models/ or gaip_blender/ differ from it."""
     try:
-        return subprocess.check_output(["git", "rev-parse", "HEAD"], text=True,
+        head = subprocess.check_output(["git", "rev-parse", "HEAD"], text=True,
                                        stderr=subprocess.DEVNULL).strip()
+        dirty = subprocess.check_output(["git", "status", "--porcelain", "--", "models", "gaip_blender"],
+                                        text=True, stderr=subprocess.DEVNULL).strip()
+        return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return None
 
