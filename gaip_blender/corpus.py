@@ -95,7 +95,7 @@ def code_version():
 # ---------------------------------------------------------------- one clip
 STEP_LIMIT_DEG = 30.0   # a joint turning more than this in one 60 fps frame (1800 deg/s) is a jump
 TRANS_LIMIT_M = 0.15    # the root moving more than this in one frame (9 m/s) is a jump
-EDGE_SEARCH = 60        # frames searched for jumps at each end of a clip
+EDGE_SEARCH = 15        # frames (0.25 s) searched for jumps at each end; later jumps are kept and reported
 
 
 def joint_steps(local_rots, trans):

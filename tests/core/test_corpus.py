@@ -262,3 +262,11 @@ def test_cli_build_on_real_fixture_clips(tmp_path, capsys):
     assert main(["corpus", "info", str(out)]) == 0
     assert main(["corpus", "build", "--root", str(FIXTURES), "--out", str(out)]) == 0
     assert f"0 clips built, {len(clips)} unchanged" in capsys.readouterr().out
+
+
+def test_a_flip_a_second_into_a_short_clip_is_not_an_edge():
+    from gaip_blender.corpus import trim_edges
+    m = analytic_motion(106, 4)
+    local = m.local_rots.copy()
+    local[47:53, 1] = local[47:53, 1] @ R.axis_rotation("Y", np.pi)  # a twist flip mid-squat
+    assert trim_edges(local, m.trans) == (0, 106)
