@@ -70,7 +70,7 @@ def load_smpl_motion(path, skeleton_map=None, fps=60.0):
     """Read, retarget to SMPL and resample to `fps` (slerp / linear). Raises InputError."""
     src = read_source(path)
     src.fps = true_fps(path, src.fps)
-    smap = load_map(skeleton_map) if skeleton_map is not None else detect_map(src.names, path)
+    smap = load_map(skeleton_map) if skeleton_map is not None else detect_map(src.names, path, src.parents)
     res = retarget(src, smap)
     local, trans = resample(res.local_rots, res.trans, src.fps, fps)
     info = clip_info(path)

@@ -101,5 +101,5 @@ def check_file(path, skeleton_map=None, fps=60.0):
     from . import read_source, detect_map, load_map
     src = read_source(path)
     src.fps = true_fps(path, src.fps)
-    smap = load_map(skeleton_map) if skeleton_map is not None else detect_map(src.names, path)
+    smap = load_map(skeleton_map) if skeleton_map is not None else detect_map(src.names, path, src.parents)
     return check_motion(src, smap, fps)

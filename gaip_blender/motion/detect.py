@@ -3,7 +3,7 @@ from ..errors import InputError
 from .maps import REQUIRED, builtin_maps
 
 
-def detect_map(names, path=None):
+def detect_map(names, path=None, parents=None):
     best, best_n = None, -1
     for smap in builtin_maps().values():
         have = set(names)
@@ -14,4 +14,4 @@ def detect_map(names, path=None):
     if best is not None:
         return best
     from .naming import guess_map
-    return guess_map(names, path)
+    return guess_map(names, parents, path)

@@ -112,3 +112,27 @@ def test_unknown_rig_lists_unmapped_joints(tmp_path):
     with pytest.raises(InputError) as exc:
         load_smpl_motion(p)
     assert "left_hip" in str(exc.value)
+
+
+MIXAMO = {"hip": "Hips", "abdomen": "Spine", "chest": "Spine1", "neck": "Neck", "head": "Head"}
+for _s, _S in (("l", "Left"), ("r", "Right")):
+    MIXAMO.update({f"{_s}Collar": f"mixamorig:{_S}Shoulder", f"{_s}Shldr": f"mixamorig:{_S}Arm",
+                   f"{_s}ForeArm": f"mixamorig:{_S}ForeArm", f"{_s}Hand": f"mixamorig:{_S}Hand",
+                   f"{_s}Thigh": f"mixamorig:{_S}UpLeg", f"{_s}Shin": f"mixamorig:{_S}Leg",
+                   f"{_s}Foot": f"mixamorig:{_S}Foot", f"{_s}Buttock": f"mixamorig:{_S}HipJoint"})
+
+
+def test_naming_scheme_detection_matches_builtin(tmp_path):
+    """The daz fixture renamed to Mixamo names is detected by naming and retargets the same."""
+    import re
+    text = (FIX / "cmu-daz_salsa_01_short.bvh").read_text(encoding="latin-1")
+    renamed = re.sub(r"\b(ROOT|JOINT) (\S+)", lambda m: f"{m.group(1)} {MIXAMO.get(m.group(2), m.group(2))}", text)
+    p = tmp_path / "mixamo.bvh"
+    p.write_text(renamed, encoding="latin-1")
+    m = load_smpl_motion(p)
+    ref = load_smpl_motion(FIX / "cmu-daz_salsa_01_short.bvh")
+    assert m.skeleton_map == "auto-named" and ref.skeleton_map == "cmu-daz"
+    g, _ = forward_kinematics(m.local_rots, m.trans)
+    gr, _ = forward_kinematics(ref.local_rots, ref.trans)
+    for j in (0, 4, 5, 15, 16, 17, 18, 19):
+        assert np.degrees(geodesic_angle(g[:, j], gr[:, j])).max() < 1.0, j
