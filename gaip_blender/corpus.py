@@ -258,6 +258,9 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
             continue
         else:
             files.append((path, rel))
+    if include_deepmimic and (root / "cmu-deepmimic").is_dir() and not any(r.startswith("cmu-deepmimic/") for _, r in files):
+        print("note: --include-deepmimic: the mocap readers list no DeepMimic clips (format not supported)",
+              file=stream, flush=True)
     sizes = [p.stat().st_size for p, _ in files]
     progress = Progress(len(files), stream, every=every)
     clips, work, built, reused, failures = [], 0, 0, 0, 0
