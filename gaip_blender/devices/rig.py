@@ -3,11 +3,15 @@
 Frame policy (FrameAssembler, a pure function of the arrival-stamped samples):
 - Frames sit on a grid of period P = 1/fps in host time. When the sensors run near the frame rate
   (every live sensor's mean inter-arrival > 0.75 P), the grid is phase-locked to them: after each
-  frame the next nominal time is t + P + gain * (emission - t), so it follows the arrivals instead
+  frame the next nominal time is t + P + gain * (completion - t), so it follows the arrivals instead
   of drifting against the sensors' clocks. Faster sensors get the plain grid (exactly fps).
 - Frame k is emitted as soon as every *live* sensor (not lost, a sample within `hold_s`) has
-  delivered a sample since frame k-1, but not before t_k - P/4; this adds no waiting to the sample
-  that completes the frame. If some live sensor is late it is emitted at the deadline t_k + P/2.
+  delivered a sample since frame k-1 (and the newest samples of sensors sharing one port lie within
+  P/2 of each other, so a frame never takes half of one hub burst and half of the next), but not
+  before t_k - 0.9 P (t_k - P/4 for sensors faster than the frame rate, which keeps them at fps;
+  sensors at the frame rate cannot complete frames faster than they send, and after a late burst
+  the grid runs a slot ahead of them until the loop pulls it back). This adds no waiting to the
+  sample that completes the frame. If some live sensor is late it is emitted at the deadline t_k + P/2.
 - Per sensor: FRESH = new sample(s) since the previous frame: newest orientation, mean of the new
   accelerations (a box filter when the sensor runs faster than 60 Hz). HELD = no new sample but one
   within `hold_s`: the previous values repeated. MISSING = nothing within `hold_s`, or the port is
@@ -57,8 +61,11 @@ class RigFrame:
 
 
 class FrameAssembler:
-    def __init__(self, n_sensors, fps=60.0, hold_s=0.1, gain=0.1, drop_window=600):
+    def __init__(self, n_sensors, fps=60.0, hold_s=0.1, gain=0.1, drop_window=600, groups=None):
         self.n = n_sensors
+        # sensors that share a port (a hub sends one instant's samples together); a frame waits until
+        # each group's newest samples are from one instant, so it never takes half of two bursts
+        self.groups = [np.array(g, int) for g in (groups or []) if len(g) > 1]
         self.period = 1.0 / float(fps)
         self.hold_s = float(hold_s)
         self.gain = float(gain)
@@ -72,6 +79,7 @@ class FrameAssembler:
         self.samples = np.zeros(n_sensors, np.int64)
         self.interval = np.full(n_sensors, np.nan)      # EMA of inter-arrival time
         self.t_next = None
+        self._wake_early = None
         self.index = 0
         self.deadline_frames = 0
         self.skipped_slots = 0
@@ -101,23 +109,43 @@ class FrameAssembler:
             return ~self.lost & (now - self.arrival <= self.hold_s)
 
     def next_deadline(self):
-        return None if self.t_next is None else self.t_next + 0.5 * self.period
+        """When poll() must run next even if no sample arrives."""
+        if self.t_next is None:
+            return None
+        return self._wake_early if self._wake_early is not None else self.t_next + 0.5 * self.period
+
+    def _coherent(self, live):
+        for g in self.groups:
+            a = self.arrival[g[live[g]]]
+            if len(a) > 1 and a.max() - a.min() >= 0.5 * self.period:
+                return False
+        return True
+
+    def _slow(self, live):
+        """Do all live sensors run near the frame rate (one sample per frame)?"""
+        return bool(live.any() and np.all(self.interval[live] > 0.75 * self.period))
 
     def poll(self, now, t_emit=None):
         frames = []
+        self._wake_early = None
         while self.t_next is not None:
             live = self.live(now)
             fresh = self._acc_n > 0
-            if live.any() and fresh[live].all() and now >= self.t_next - 0.25 * self.period:
+            slow = self._slow(live)
+            if live.any() and fresh[live].all() and self._coherent(live):
+                earliest = self.t_next - (0.9 if slow else 0.25) * self.period
+                if now < earliest:
+                    self._wake_early = earliest
+                    break
                 trigger = "complete"
             elif now >= self.t_next + 0.5 * self.period:
                 trigger = "deadline"
             else:
                 break
-            frames.append(self._emit(now, live, fresh, trigger, now if t_emit is None else t_emit))
+            frames.append(self._emit(now, live, fresh, slow, trigger, now if t_emit is None else t_emit))
         return frames
 
-    def _emit(self, now, live, fresh, trigger, t_emit):
+    def _emit(self, now, live, fresh, slow, trigger, t_emit):
         state = np.where(fresh, FRESH, np.where(live, HELD, MISSING)).astype(np.int8)
         self.acc[fresh] = self._acc_sum[fresh] / self._acc_n[fresh, None]
         frame = RigFrame(self.index, self.t_next, t_emit, self.quat.copy(), self.acc.copy(), state,
@@ -127,11 +155,12 @@ class FrameAssembler:
         self._recent[self.index % len(self._recent)] = ~fresh
         self._recent_n = min(self._recent_n + 1, len(self._recent))
         p = self.period
-        # Phase-lock only to sensors that run near the frame rate; with faster sensors every frame has a
-        # sample right after t - P/4, which would bias the loop, and the plain grid is what we want.
-        slow = np.all(self.interval[live] > 0.75 * p) if live.any() else False
+        # Phase-lock only to sensors that run near the frame rate, on the moment the set became complete
+        # (the newest fresh arrival, not the emission, which may have waited). With faster sensors every
+        # frame has a sample right after t - P/4, which would bias the loop; the plain grid is right there.
         if trigger == "complete" and slow:
-            self.t_next += p + self.gain * float(np.clip(now - self.t_next, -0.5 * p, 0.5 * p))
+            completed = float(self.arrival[fresh & live].max())
+            self.t_next += p + self.gain * float(np.clip(completed - self.t_next, -0.5 * p, 0.5 * p))
         else:
             self.t_next += p
         if trigger == "deadline":
@@ -176,7 +205,8 @@ class Rig:
         self.fps = float(fps)
         self.clock = clock
         self.on_frame = on_frame
-        self.assembler = FrameAssembler(self.n, fps, hold_s)
+        self.assembler = FrameAssembler(self.n, fps, hold_s, groups=[sorted(set(spec.sensor_map(self.n).values()))
+                                                                     for spec in ports])
         self.frames = collections.deque(maxlen=max(1, int(keep_s * fps)))
         self.events = collections.deque(maxlen=200)     # (clock, kind, port name, slots, message)
         self.callback_errors = 0

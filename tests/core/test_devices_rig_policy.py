@@ -5,12 +5,15 @@ from gaip_blender.devices.rig import FRESH, HELD, MISSING, FrameAssembler
 from gaip_blender.devices.sample import Sample
 
 
-def run(streams, until, fps=60.0, hold_s=0.1):
+def run(streams, until, fps=60.0, hold_s=0.1, groups=None):
     """streams: list per sensor of arrival times. Feeds them in time order like the rig thread does."""
-    asm = FrameAssembler(len(streams), fps=fps, hold_s=hold_s)
+    asm = FrameAssembler(len(streams), fps=fps, hold_s=hold_s, groups=groups)
     events = sorted((t, s, i) for s, ts in enumerate(streams) for i, t in enumerate(ts))
     frames = []
     for t, s, i in events:
+        # the rig thread also wakes at next_deadline() when no sample comes
+        while asm.next_deadline() is not None and asm.next_deadline() < t:
+            frames += asm.poll(asm.next_deadline())
         frames += asm.poll(t)
         asm.add(Sample(s, t, np.array([1.0, 0, 0, 0]), np.array([float(i), 0.0, 0.0])))
         frames += asm.poll(t)
@@ -79,3 +82,21 @@ def test_grid_locks_to_a_sensor_clock_that_runs_slow():
     tail = frames[60:-5]
     assert np.mean([np.all(f.state == FRESH) for f in tail]) > 0.99
     assert abs(len(frames) - 1200) <= 3
+
+
+def test_hub_bursts_with_jitter_and_late_bursts_stay_locked_one_burst_per_frame():
+    rng = np.random.default_rng(5)
+    base = np.arange(900) / 60 + rng.normal(0, 0.002, 900)
+    late = rng.random(900) < 0.03
+    base[late] += 0.012                               # the odd late burst
+    streams = [base + 3e-4 * s for s in range(6)]     # six lines of one burst, one after the other
+    asm, frames = run(streams, until=15.0, groups=[list(range(6))])
+    core = frames[30:-5]
+    lat = np.array([f.t_emit - f.newest_arrival() for f in core if np.isfinite(f.newest_arrival())])
+    assert np.mean(lat < 1e-9) > 0.9          # most frames: published by the completing sample
+    assert np.percentile(lat, 99) < 0.003     # after a late burst the grid catches up within ms
+    spread = np.array([np.ptp(f.arrival) for f in core])
+    assert np.mean(spread < 0.002) > 0.97          # a frame is one burst, not two halves
+    # a burst later than the deadline costs one HELD frame; the grid then absorbs that slot gently
+    assert 0 <= len(frames) - 900 <= late.sum()
+    assert np.diff([f.t for f in frames]).min() > 0.9 / 60
