@@ -1,7 +1,5 @@
 """Corpus cache: manifest, subject splits, incremental rebuild, mirroring (on analytic motion)."""
 import io
-import json
-import os
 from pathlib import Path
 from types import SimpleNamespace
 

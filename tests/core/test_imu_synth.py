@@ -10,7 +10,7 @@ from gaip_blender.errors import InputError
 from gaip_blender.fk import forward_kinematics
 from gaip_blender.imu_realism import Realism
 from gaip_blender.imu_synth import free_acceleration, sensor_sites, site_offsets, synthesize
-from gaip_blender.skeleton import IMU_JOINTS, IMU_NAMES, REST_OFFSETS, rest_joints
+from gaip_blender.skeleton import IMU_JOINTS, IMU_NAMES, rest_joints
 
 FPS = 60.0
 
