@@ -13,21 +13,33 @@ def _classes():
     return operators.classes() + ui.classes()
 
 
+def _menus():
+    from . import ui
+    return ui.menus()  # [(menu type name, draw function)], e.g. the File > Import entry
+
+
 def register():
     import bpy
-    done = []
+    done, appended = [], []
     try:
         for cls in _classes():
             bpy.utils.register_class(cls)
             done.append(cls)
+        for menu, draw in _menus():
+            getattr(bpy.types, menu).append(draw)
+            appended.append((menu, draw))
     except Exception:
-        for cls in reversed(done):  # leave Blender as it was, so enabling again can work
+        for menu, draw in reversed(appended):  # leave Blender as it was, so enabling again can work
+            getattr(bpy.types, menu).remove(draw)
+        for cls in reversed(done):
             bpy.utils.unregister_class(cls)
         raise
 
 
 def unregister():
     import bpy
+    for menu, draw in reversed(_menus()):
+        getattr(bpy.types, menu).remove(draw)  # removing an entry that is not there is a no-op
     for cls in reversed(_classes()):
         if getattr(cls, "is_registered", False):
             bpy.utils.unregister_class(cls)

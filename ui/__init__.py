@@ -1,8 +1,13 @@
-"""Blender UI (panels). Each module listed in MODULES exposes CLASSES, registered in order."""
-from . import panel
+"""Blender UI (panels, menu entries). Each module listed in MODULES exposes CLASSES, registered in
+order, and may expose MENUS: (menu type name, draw function) pairs appended to Blender's menus."""
+from . import bake_panel, panel
 
-MODULES = (panel,)
+MODULES = (panel, bake_panel)
 
 
 def classes():
     return [cls for module in MODULES for cls in module.CLASSES]
+
+
+def menus():
+    return [entry for module in MODULES for entry in getattr(module, "MENUS", ())]

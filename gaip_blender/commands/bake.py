@@ -1,0 +1,100 @@
+"""Bake IMU files to Actions in a .blend, headless (runs Blender's bpy in this process).
+
+  python -m gaip_blender bake INPUT... --out takes.blend [--mode online|offline] [--armature NAME|new]
+         [--bvh-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
+
+INPUT: IMU files (.gtake, DIP-IMU .pkl, Xsens .mvnx, .csv) or folders searched for them. Each file
+becomes one Action named after it (its file name without extension) on one armature: `new` (default)
+creates an SMPL armature, NAME uses that armature of the --out file (which is then opened first; an
+existing --out file is always added to, and a take baked again replaces its Action). --bvh-dir also
+exports every baked take with Blender's own BVH exporter. A file that fails is reported and skipped;
+a summary ends the run and the exit status is 1 if any file failed. The .blend is written atomically
+(temporary file, then rename) and not at all when no file could be baked.
+"""
+import os
+import sys
+import time
+from pathlib import Path
+
+from ..errors import InputError
+
+
+def add_arguments(parser):
+    parser.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="IMU file or folder")
+    parser.add_argument("--out", required=True, type=Path, help="the .blend to write (added to if it exists)")
+    parser.add_argument("--mode", choices=("offline", "online"), default="offline",
+                        help="offline: bidirectional, best quality (default); online: live-equivalent")
+    parser.add_argument("--armature", default="new", metavar="NAME|new",
+                        help="armature of --out to key, or 'new' for a new SMPL armature (default)")
+    parser.add_argument("--bvh-dir", type=Path, default=None, metavar="DIR", help="also export each take to DIR/<take>.bvh")
+    parser.add_argument("--model", type=Path, default=None, help="ONNX model, card beside it (default: shipped)")
+    parser.add_argument("--scheme", choices=("smpl", "smplx", "fbx"), default="smpl",
+                        help="bone names of a new armature (default smpl)")
+    parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+
+
+def expand_inputs(inputs, is_imu_file):
+    """Files as given, folders expanded to their IMU files (sorted). Missing paths stay in the list
+    (they fail as files, reported with the others); an empty folder is an InputError."""
+    out = []
+    for p in inputs:
+        if p.is_dir():
+            found = sorted(q for q in p.rglob("*") if q.is_file() and is_imu_file(q))
+            if not found:
+                raise InputError("no IMU files (.gtake, .pkl, .mvnx, .csv) in this folder", path=p)
+            out += found
+        else:
+            out.append(p)
+    return out
+
+
+def save_blend(bpy, out):
+    out = out.resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}.blend")
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp), compress=True, copy=True)
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return out
+
+
+def run(args):
+    if args.out.suffix.lower() != ".blend":
+        raise InputError("--out must be a .blend file", path=args.out)
+    from .blender_layer import import_bpy, load_extension
+    bpy = import_bpy()
+    ext = load_extension()
+    baking = ext.operators.baking
+    errors = ext.gaip_blender.errors
+    paths = expand_inputs(args.inputs, ext.gaip_blender.importers.is_imu_file)
+    t0 = time.perf_counter()
+    try:
+        if args.out.is_file():
+            bpy.ops.wm.open_mainfile(filepath=str(args.out.resolve()), load_ui=False)
+            print(f"opened {args.out} (adding to it)")
+        else:
+            bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        engine = baking.get_engine(args.model, threads=args.threads)
+        scene = bpy.context.scene
+        target = baking.NEW if args.armature == "new" else args.armature
+        n = len(paths)
+        results, obj = baking.bake_files(
+            scene, paths, engine, args.mode, target, args.scheme, bvh_dir=args.bvh_dir,
+            progress=lambda i, total, p: print(f"[{i + 1}/{total}] {p}", flush=True))
+    except errors.GaipError as exc:  # the Blender layer's copy of the error classes
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    for line in baking.summary_lines(results)[:-1]:
+        print(line, file=sys.stdout if line.startswith("ok") else sys.stderr, flush=True)
+    baked = [r for r in results if not r.error]
+    if baked:
+        scene.frame_set(scene.frame_start)
+        out = save_blend(bpy, args.out)
+        print(f"wrote {out}: {len(baked)} Action(s) on armature {obj.name!r}, mode {args.mode}, "
+              f"model {engine.card.get('version')}")
+    summary = baking.summary_lines(results)[-1]
+    print(f"summary: {summary} in {time.perf_counter() - t0:.1f} s" + ("" if baked else "; nothing written"))
+    return 0 if all(r.ok for r in results) and n else 1

@@ -1,0 +1,126 @@
+"""File > Import > "IMU take (GAIP)" (gaip.import_imu_take): bake IMU file(s) to Actions.
+
+The work is baking.bake_files; this operator only gathers the choices, shows progress
+(window_manager.progress_*) and reports in the status bar.
+"""
+import bpy
+from bpy_extras.io_utils import ImportHelper
+
+from ..gaip_blender.errors import GaipError
+from . import baking
+from .armature import SCHEME_ITEMS
+
+MODE_ITEMS = (
+    ('OFFLINE', "Offline (bidirectional, best quality)",
+     "Whole take through the bidirectional network: past and future frames inform every pose"),
+    ('ONLINE', "Online (live-equivalent)",
+     "Exactly what the live path would give: 20 past and 5 future frames per pose"),
+)
+NEW_ITEM = ('__NEW__', "New SMPL armature", "Create a 24-bone SMPL armature for the take(s)")
+_target_items = []  # Blender keeps only pointers to enum strings: hold them here
+
+
+def armature_target_items(self, context):
+    """Active armature first (the default), other armatures, then "New SMPL armature"."""
+    active = context.active_object if context is not None else None
+    names = sorted(o.name for o in bpy.data.objects if o.type == 'ARMATURE')
+    if active is not None and active.type == 'ARMATURE':
+        names.remove(active.name)
+        names.insert(0, active.name)
+    _target_items[:] = [(n, n, f"Key the take(s) onto {n}") for n in names] + [NEW_ITEM]
+    return _target_items
+
+
+def run_bake(op, context, paths, bvh_dir=None):
+    """Shared by the import and batch operators: bake, progress, report. Returns the operator set."""
+    try:
+        engine = baking.get_engine(bpy.path.abspath(op.model_path) if op.model_path else None)
+    except GaipError as exc:
+        op.report({'ERROR'}, str(exc))
+        return {'CANCELLED'}
+    target = baking.NEW if op.target == NEW_ITEM[0] else op.target
+    wm = context.window_manager
+    wm.progress_begin(0, max(1, len(paths)))
+    try:
+        results, obj = baking.bake_files(context.scene, paths, engine, op.mode.lower(), target, op.scheme,
+                                         progress=lambda i, n, p: wm.progress_update(i), bvh_dir=bvh_dir)
+    except GaipError as exc:  # the target armature is unusable: nothing was baked
+        op.report({'ERROR'}, str(exc))
+        return {'CANCELLED'}
+    finally:
+        wm.progress_end()
+    lines = baking.summary_lines(results)
+    for line in lines[:-1]:
+        print(f"[GAIP] {line}")
+    failed = [r for r in results if not r.ok]
+    for r in failed:
+        op.report({'WARNING'}, r.error or r.bvh_error)
+    if obj is not None and any(not r.error for r in results):
+        for other in context.selected_objects:
+            other.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        context.scene.frame_set(context.scene.frame_start)
+    if not any(not r.error for r in results):
+        op.report({'ERROR'}, results[0].error if len(results) == 1 else lines[-1])
+        return {'CANCELLED'}
+    op.report({'WARNING'} if failed else {'INFO'}, lines[-1])
+    return {'FINISHED'}
+
+
+class BakeSettings:
+    """Properties the import and batch operators share."""
+    mode: bpy.props.EnumProperty(name="Mode", items=MODE_ITEMS, default='OFFLINE')
+    target: bpy.props.EnumProperty(name="Armature", items=armature_target_items,
+                                   description="Armature to key, or a new SMPL armature")
+    scheme: bpy.props.EnumProperty(name="New Armature Bones", items=SCHEME_ITEMS, default='smpl')
+    model_path: bpy.props.StringProperty(name="Model", subtype='FILE_PATH', default="",
+                                         description="ONNX model with its .json card beside it "
+                                                     "(empty: the shipped model)")
+
+    def draw_settings(self, layout):
+        layout.prop(self, "mode", expand=False)
+        layout.prop(self, "target")
+        if self.target == NEW_ITEM[0]:
+            layout.prop(self, "scheme")
+        layout.prop(self, "model_path")
+
+
+class GAIP_OT_import_imu_take(BakeSettings, bpy.types.Operator, ImportHelper):
+    """Bake six-IMU recordings (GAIP take, DIP-IMU .pkl, Xsens MVNX, CSV) to one Action per take"""
+    bl_idname = "gaip.import_imu_take"
+    bl_label = "Import IMU Take (GAIP)"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    filter_glob: bpy.props.StringProperty(default="*.gtake;*.pkl;*.mvnx;*.csv", options={'HIDDEN'})
+    files: bpy.props.CollectionProperty(type=bpy.types.OperatorFileListElement,
+                                        options={'HIDDEN', 'SKIP_SAVE'})
+    directory: bpy.props.StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE'})
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and context.mode == 'OBJECT'
+
+    def draw(self, context):
+        self.draw_settings(self.layout)
+
+    def selected_paths(self):
+        import os
+        names = [f.name for f in self.files if f.name]
+        if names and self.directory:
+            return [os.path.join(self.directory, n) for n in names]
+        return [self.filepath] if self.filepath else []
+
+    def execute(self, context):
+        paths = self.selected_paths()
+        if not paths:
+            self.report({'ERROR'}, "no file selected")
+            return {'CANCELLED'}
+        return run_bake(self, context, paths)
+
+
+def menu_func_import(self, context):
+    self.layout.operator(GAIP_OT_import_imu_take.bl_idname, text="IMU take (GAIP)")
+
+
+CLASSES = (GAIP_OT_import_imu_take,)

@@ -1,0 +1,224 @@
+"""Baking IMU files to Actions: the plain functions behind the import operator, the batch operator,
+the `bake` command and the benchmark (docs/baking.md).
+
+Per file: import + solve (gaip_blender.take_solve, no bpy) -> SMPL rotations -> pose-bone quaternions
+through the target armature's rest matrices (armature.ArmatureMap) -> one Action named after the take,
+written by keyframing.write_pose_action (bulk, atomic replace). Everything that can fail runs before
+the Action is touched, and the write itself is atomic, so a failing file never leaves a half-written
+Action and never harms the one it would have replaced. A new SMPL armature is only created once the
+first file has been solved.
+"""
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..gaip_blender.errors import GaipError, InputError
+from ..gaip_blender.importers import is_imu_file
+from ..gaip_blender.take_solve import solve_take
+from .armature import ArmatureMap, build_smpl_armature
+from .keyframing import write_pose_action
+
+NEW = "new"  # target meaning "create an SMPL armature"
+BESIDE = "beside"  # bvh_dir meaning "next to each input file"
+NEW_ARMATURE_NAME = "SMPL"
+FRAME_START = 1
+_ENGINES = {}
+
+
+def get_engine(model_path=None, threads=1):
+    """The verified engine for model_path (default: the shipped models/gaip.onnx), cached per file
+    state so a re-bake does not re-hash and re-open the model. Raises ModelError."""
+    from ..gaip_blender.engine import Engine
+    from ..gaip_blender.model_card import DEFAULT_MODEL
+
+    path = Path(model_path) if model_path else DEFAULT_MODEL
+    try:
+        st = path.stat()
+        card = path.with_suffix(".json").stat()
+        key = (str(path.resolve()), st.st_mtime_ns, st.st_size, card.st_mtime_ns, int(threads))
+    except OSError:
+        key = None  # let Engine raise its own, helpful error
+    if key is not None and key in _ENGINES:
+        return _ENGINES[key]
+    engine = Engine(path, threads=threads)
+    if key is not None:
+        _ENGINES.clear()
+        _ENGINES[key] = engine
+    return engine
+
+
+@dataclass
+class BakeResult:
+    path: str
+    name: str = ""
+    action: str = ""  # name of the written Action
+    armature: str = ""
+    frames: int = 0
+    fps: float = 0.0
+    filled: int = 0
+    notes: list = field(default_factory=list)
+    error: str = ""  # the take was not baked
+    bvh: str = ""  # BVH file written
+    bvh_error: str = ""  # baked, but the BVH export failed
+    seconds: float = 0.0
+
+    @property
+    def ok(self):
+        return not self.error and not self.bvh_error
+
+
+def find_armature(name):
+    obj = bpy.data.objects.get(name)
+    if obj is None or obj.type != 'ARMATURE':
+        have = sorted(o.name for o in bpy.data.objects if o.type == 'ARMATURE')
+        raise InputError(f"no armature called {name!r} (armatures: {', '.join(have) or 'none'}; "
+                         "use 'new' to create an SMPL armature)", field="armature")
+    ArmatureMap(obj)  # refuse an armature without SMPL bones before any file is solved
+    return obj
+
+
+def new_armature(scene, name=NEW_ARMATURE_NAME, scheme="smpl"):
+    return build_smpl_armature(scene.collection, name, scheme)
+
+
+def set_scene_timing(scene, fps, frame_end, frame_start=FRAME_START):
+    """Scene fps (integer fps + fps_base for fractional rates) and frame range."""
+    whole = max(1, int(round(fps)))
+    scene.render.fps = whole
+    scene.render.fps_base = whole / float(fps)
+    scene.frame_start = int(frame_start)
+    scene.frame_end = int(frame_end)
+
+
+def write_take_action(obj, solved, action_name=None, amap=None):
+    """Key one solved take onto obj; returns the Action. Raises before touching anything on bad data."""
+    amap = amap or ArmatureMap(obj)
+    bone_quats, _ = amap.convert(solved.pose.astype(np.float64))
+    frames = FRAME_START + np.arange(len(solved), dtype=np.float64)
+    action = write_pose_action(obj, action_name or solved.name, bone_quats, frames, replace=True)
+    action["gaip_source"] = str(solved.path)
+    action["gaip_mode"] = solved.mode
+    action["gaip_fps"] = float(solved.fps)
+    action["gaip_filled_samples"] = int(solved.filled.sum())
+    action.use_fake_user = True  # several takes share one armature: keep the unassigned ones on save
+    return action
+
+
+def bake_file(scene, path, engine, mode, target, action_name=None):
+    """Bake one file. target: an armature object, or a callable returning one (called only after the
+    file solved: it may create the armature). Returns a BakeResult; never raises for a bad file."""
+    t0 = time.perf_counter()
+    res = BakeResult(path=str(path))
+    try:
+        solved = solve_take(path, engine, mode)
+        obj = target() if callable(target) else target
+        action = write_take_action(obj, solved, action_name)
+        res.name, res.action, res.armature = solved.name, action.name, obj.name
+        res.frames, res.fps, res.filled, res.notes = len(solved), solved.fps, int(solved.filled.sum()), solved.notes
+    except GaipError as exc:
+        res.error = str(exc)
+    except Exception as exc:  # a bug must not stop a batch; name it so it gets reported
+        res.error = f"{path}: internal error ({type(exc).__name__}: {exc})"
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def bake_files(scene, paths, engine, mode="offline", target=NEW, scheme="smpl", name_suffix="",
+               progress=None, set_scene=True, bvh_dir=None):
+    """Bake several files onto one armature (one Action each). target: armature object, armature
+    name, or NEW (an SMPL armature created on the first file that solves). progress(i, n, path) is
+    called before each file. bvh_dir: None (no BVH), a folder, or BESIDE (next to each file): each
+    baked take is exported there as <action>.bvh. The scene gets the model fps and a range covering
+    the longest take. Returns (list of BakeResult, armature object or None)."""
+    paths = [Path(p) for p in paths]
+    holder = {}
+    if target == NEW or target is None:
+        def target_fn():
+            if "obj" not in holder:
+                holder["obj"] = new_armature(scene, scheme=scheme)
+            return holder["obj"]
+    else:
+        holder["obj"] = find_armature(target) if isinstance(target, str) else target
+        target_fn = holder["obj"]
+    results = []
+    for i, path in enumerate(paths):
+        if progress is not None:
+            progress(i, len(paths), path)
+        name = None if not name_suffix else _suffixed(path, name_suffix)
+        res = bake_file(scene, path, engine, mode, target_fn, name)
+        if res.ok and bvh_dir is not None:
+            folder = path.parent if bvh_dir == BESIDE else Path(bvh_dir)
+            try:
+                res.bvh = str(export_bvh(scene, holder["obj"], bpy.data.actions[res.action],
+                                         folder / f"{res.action}.bvh"))
+            except Exception as exc:
+                res.bvh_error = f"{path}: baked to Action {res.action!r}, but the BVH export failed ({exc})"
+        results.append(res)
+    done = [r for r in results if not r.error]
+    obj = holder.get("obj")
+    if set_scene and done:
+        set_scene_timing(scene, done[-1].fps, FRAME_START + max(r.frames for r in done) - 1)
+    return results, obj
+
+
+def _suffixed(path, suffix):
+    from ..gaip_blender.take_solve import take_name
+    return take_name(Path(path).stem + suffix + ".x")
+
+
+def imu_files_in(folder, recursive=True):
+    """Supported IMU files in a folder (sorted); an InputError if there are none."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError("no such folder", path=folder)
+    it = folder.rglob("*") if recursive else folder.iterdir()
+    found = sorted(p for p in it if p.is_file() and is_imu_file(p))
+    if not found:
+        raise InputError("no IMU files (.gtake, .pkl, .mvnx, .csv) in this folder", path=folder)
+    return found
+
+
+def export_bvh(scene, obj, action, filepath):
+    """Export obj playing `action` over its keyed range to BVH with Blender's own exporter."""
+    anim = obj.animation_data or obj.animation_data_create()
+    previous = (anim.action, getattr(anim, "action_slot", None))
+    anim.action = action
+    if hasattr(action, "slots") and len(action.slots):
+        anim.action_slot = action.slots[0]
+    start, end = (int(round(v)) for v in action.frame_range)
+    filepath = Path(filepath)
+    filepath.parent.mkdir(parents=True, exist_ok=True)
+    view_layer = bpy.context.view_layer
+    active = view_layer.objects.active
+    view_layer.objects.active = obj
+    try:
+        with bpy.context.temp_override(object=obj, active_object=obj, selected_objects=[obj], scene=scene):
+            res = bpy.ops.export_anim.bvh(filepath=str(filepath), check_existing=False, frame_start=start,
+                                          frame_end=end, rotate_mode='NATIVE', root_transform_only=True)
+    finally:
+        view_layer.objects.active = active
+        if previous[0] is not None:
+            anim.action = previous[0]
+            if previous[1] is not None:
+                anim.action_slot = previous[1]
+    if res != {'FINISHED'} or not filepath.is_file():
+        raise InputError(f"Blender's BVH exporter failed ({res})", path=filepath)
+    return filepath
+
+
+def summary_lines(results):
+    """Human-readable per-file lines and a total line."""
+    lines = []
+    for r in results:
+        if r.ok:
+            extra = (f", {r.filled} samples held" if r.filled else "") + (f", BVH {r.bvh}" if r.bvh else "")
+            lines.append(f"ok      {r.path} -> Action {r.action!r} on {r.armature!r}: {r.frames} frames at "
+                         f"{r.fps:g} fps{extra} ({r.seconds:.2f} s)")
+        else:
+            lines.append(f"FAILED  {r.error or r.bvh_error}")
+    failed = sum(not r.ok for r in results)
+    lines.append(f"{len(results) - failed} of {len(results)} files baked" + (f", {failed} failed" if failed else ""))
+    return lines
