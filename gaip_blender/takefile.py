@@ -110,14 +110,46 @@ class TakeWriter:
             raise InputError("take file already exists; not overwriting it", path=self.path) from None
         except OSError as exc:
             raise InputError(f"cannot create take file: {exc.strerror}", path=self.path) from None
-        self._lock = threading.Lock()
-        self._seq = 0
-        self.frames = 0
-        self._closed = False
-        self._dirty = False
+        self._start(0, 0, fsync_interval)
         self._write(MAGIC + np.array([VERSION, len(head)], "<u4").tobytes() + head
                     + np.array([zlib.crc32(head)], "<u4").tobytes())
         os.fsync(self._fd)
+
+    @classmethod
+    def reopen(cls, path, fsync_interval=0.5):
+        """Continue appending to an existing take (e.g. after a crash): a damaged tail and the end
+        record are cut off, sequence numbers and the frame count carry on."""
+        path = Path(path)
+        take = read_take(path)
+        h = take.header
+        self = cls.__new__(cls)
+        self.path, self.fps, self.sensor_labels = path, float(h["fps"]), list(h["sensor_labels"])
+        self.n_sensors, self.ground_truth = len(self.sensor_labels), bool(h.get("ground_truth"))
+        self._fields = h["record_fields"]
+        self._dtype = _dtype(self._fields)
+        self.record_size = self._dtype.itemsize
+        records = take.records
+        if records:
+            with open(path, "rb") as fh:
+                fh.seek(take.data_offset + (records - 1) * self.record_size)
+                if int(np.frombuffer(fh.read(4), "<u4")[0]) == TAG_END:
+                    records -= 1  # appends continue where the clean close left off
+        size = take.data_offset + records * self.record_size
+        try:
+            self._fd = os.open(path, os.O_WRONLY | getattr(os, "O_BINARY", 0))
+            os.ftruncate(self._fd, size)
+            os.lseek(self._fd, size, os.SEEK_SET)
+        except OSError as exc:
+            raise InputError(f"cannot reopen take file: {exc.strerror}", path=path) from None
+        self._start(records, len(take), fsync_interval)
+        return self
+
+    def _start(self, seq, frames, fsync_interval):
+        self._lock = threading.Lock()
+        self._seq = seq
+        self.frames = frames
+        self._closed = False
+        self._dirty = False
         self._stop = threading.Event()
         self._syncer = None
         if fsync_interval:
@@ -258,6 +290,8 @@ class Take:
     complete: bool = False          # closed cleanly (end record present)
     recovered_bytes: int = 0        # bytes of a damaged/partial tail that were dropped
     damaged_records: int = 0        # records with a bad CRC before the tail, dropped
+    records: int = 0                # records up to the last good one (all kinds)
+    data_offset: int = 0            # byte offset of the first record
 
     def __len__(self):
         return len(self.timestamps)
@@ -332,7 +366,8 @@ def read_take(path, strict=False):
                 timestamps=frames["t"].astype(np.float64), quat=frames["quat"], acc=frames["acc"],
                 valid=frames["valid"].astype(bool), calibration=header.get("calibration"),
                 metadata=dict(header.get("metadata") or {}), header=header,
-                recovered_bytes=int(recovered), damaged_records=len(bad_inside))
+                recovered_bytes=int(recovered), damaged_records=len(bad_inside),
+                records=last_good + 1, data_offset=start)
     if header.get("ground_truth") and "gt_pose" in dt.names:
         take.gt_pose, take.gt_trans = frames["gt_pose"], frames["gt_trans"]
     if take.calibration is not None:

@@ -210,3 +210,27 @@ def test_killed_writer_loses_nothing_older_than_a_second(tmp_path):
     assert len(take) >= appended  # every frame the writer reported as appended is there
     assert not take.complete
     assert np.allclose(take.timestamps[:appended], np.arange(appended) / 60)
+
+
+def test_reopen_continues_after_a_crash_and_after_a_clean_close(tmp_path):
+    p = tmp_path / "r.gtake"
+    t, q, a = frames(30)
+    w = TakeWriter(p, 60, IMU_NAMES, calibration={"k": 0}, fsync_interval=0)
+    w.append_many(t[:10], q[:10], a[:10])
+    os.close(w._fd)  # simulate a crash: no end record ...
+    with open(p, "ab") as fh:
+        fh.write(b"\x00" * 77)  # ... and half a record
+    w = TakeWriter.reopen(p, fsync_interval=0)
+    assert w.frames == 10
+    w.append_many(t[10:20], q[10:20], a[10:20])
+    w.update_calibration({"k": 1})
+    w.close()
+    w = TakeWriter.reopen(p)
+    w.append_many(t[20:], q[20:], a[20:])
+    w.close()
+    take = read_take(p, strict=True)
+    assert len(take) == 30 and take.complete and np.array_equal(take.quat, q)
+    assert [(f, c["k"]) for f, c in take.calibrations] == [(0, 0), (20, 1)]
+    seq = np.frombuffer(p.read_bytes(), np.uint32, take.records * take.header["record_size"] // 4,
+                        take.data_offset).reshape(take.records, -1)[:, 1]
+    assert np.array_equal(seq, np.arange(take.records))  # sequence numbers carry on
