@@ -147,7 +147,9 @@ def main(argv=None):
         from .evaluate import evaluate, manifest_summary
         cache = args.cache or cfg["data"]["cache"]
         split = cfg["data"].get("val_split", "val")
-        extra["training"]["data"] = manifest_summary(cache)
+        snapshot = Path(args.checkpoint).parent            # the manifest the run trained on
+        extra["training"]["data"] = manifest_summary(snapshot if (snapshot / "manifest.json").exists() else cache)
+        extra["training"]["data"]["cache"] = str(cache)
         par["real"] = parity(graph, sess, *real_inputs(cache, split))
         t0 = time.time()
         extra["metrics"] = evaluate(out, card_path, cache, split)

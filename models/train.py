@@ -16,6 +16,7 @@ import csv
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -290,6 +291,8 @@ def main(argv=None):
                 "data": data_src, "train_clips": len(train_clips), "train_frames": frames,
                 "val_clips": len(val_clips), "torch": torch.__version__}
     (out_dir / "run.json").write_text(json.dumps(run_info, indent=2))
+    if not args.synthetic and (Path(data_src) / "manifest.json").exists():   # what this run trained on
+        shutil.copyfile(Path(data_src) / "manifest.json", out_dir / "manifest.json")
 
     stop = {"flag": False}
     def on_signal(signum, _frame):  # noqa: E306
