@@ -42,8 +42,16 @@ class DecoderStats:
 
 
 def free_acceleration(quat, f_sensor):
-    """Specific force in the sensor frame (m/s^2, gravity included) -> free acceleration, z-up world."""
-    return quat_to_matrix(quat) @ np.asarray(f_sensor, dtype=np.float64) - STANDARD_GRAVITY * UP
+    """Specific force in the sensor frame (m/s^2, gravity included) -> free acceleration, z-up world.
+
+    One sample at a time in plain floats (decoders call it per sample; numpy's per-call overhead
+    would dominate): v' = v + 2w (u x v) + 2 u x (u x v) for the unit quaternion (w, u).
+    """
+    w, x, y, z = (float(c) for c in quat)
+    vx, vy, vz = (float(c) for c in f_sensor)
+    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    ex, ey, ez = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx
+    return np.array([vx + 2 * (w * cx + ex), vy + 2 * (w * cy + ey), vz + 2 * (w * cz + ez) - STANDARD_GRAVITY])
 
 
 def specific_force(quat, acc_free):
