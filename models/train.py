@@ -1,7 +1,7 @@
 """Train GAIP (or a peer / ablation) from a config file.
 
     python -m models.train --config models/configs/cpu.json [--out runs/cpu] [--cache DIR]
-                           [--synthetic N] [--steps N] [--fresh]
+                           [--synthetic N] [--steps N] [--fresh] [--budget-min M]
 
 Two phases (paper §4.1.3): "pretrain" trains R_l, R_a and R_p each on its own loss (L_l, L_a, L_rot)
 with ground-truth inputs plus Gaussian noise (sigma noise_leaf on R_a's leaf positions, noise_pos on
@@ -10,6 +10,9 @@ over the three is the same as three separate runs on the same batches. "joint" c
 L_l + L_a + L_rot + L_pos + adv_weight * L_adv, with D_p updated (L_D) only every d_every-th step.
 Checkpoints (last.pt, best.pt by validation position error) make a killed run resume where it left
 off: rerun the same command. Logs: train.csv, val.csv, run.json in the output folder.
+With a wall-clock budget (train.budget_s or --budget-min) the run stops when the budget is spent and
+the schedule follows time instead of steps: pretrain gets the share pretrain_steps / (pretrain_steps +
+joint_steps) of the budget, and each phase's cosine learning rate runs over its share (peer comparisons).
 """
 import argparse
 import csv
@@ -89,6 +92,14 @@ def git_commit():
 
 def cosine(base, progress, min_ratio):
     return base * (min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0))))
+
+
+def budget_schedule(elapsed, budget, pre_share):
+    """(phase, progress in [0, 1]) of a wall-clock schedule: pretrain for the first pre_share of the budget."""
+    switch = budget * pre_share
+    if elapsed < switch:
+        return "pretrain", elapsed / switch
+    return "joint", (elapsed - switch) / max(budget - switch, 1e-9)
 
 
 def clip_grads(model, max_norm):
@@ -240,11 +251,15 @@ def main(argv=None):
                     help="train on N synthetic clips instead of the corpus (smoke tests)")
     ap.add_argument("--steps", type=int, help="stop after this many steps in total (smoke tests)")
     ap.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
+    ap.add_argument("--budget-min", type=float, metavar="M",
+                    help="wall-clock training budget in minutes (sets train.budget_s; schedule by time)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config entry, e.g. model.use_sgc=false (ablations); JSON values")
     args = ap.parse_args(argv)
 
     cfg = apply_overrides(load_config(args.config), args.set)
+    if args.budget_min is not None:
+        cfg["train"]["budget_s"] = 60.0 * args.budget_min
     tc = train_settings(cfg)
     out_dir = Path(args.out or Path("runs") / cfg["name"])
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -268,6 +283,10 @@ def main(argv=None):
     opt_d = torch.optim.Adam(disc.parameters(), lr=tc.get("lr_d", tc["lr"])) if disc else None
     n_pre, n_joint = int(tc["pretrain_steps"]), int(tc["joint_steps"])
     total = n_pre + n_joint
+    budget = float(tc.get("budget_s") or 0)       # 0: step schedule
+    pre_share, pre_end = n_pre / max(total, 1), None   # pre_end: step where a budget run went joint
+    if budget:
+        total = sys.maxsize
     if args.steps is not None:
         total = min(total, args.steps)
 
@@ -283,6 +302,7 @@ def main(argv=None):
         sampler.load_state(st["sampler"])
         torch.set_rng_state(st["torch_rng"])
         step, elapsed0, best = st["step"], st["elapsed_s"], st["best"]
+        pre_end = st.get("pre_end")
         print(f"[{cfg['name']}] resumed from {ckpt} at step {step}", flush=True)
     tlog = CsvLog(out_dir / "train.csv", TRAIN_COLS, step if step else None)
     vlog = CsvLog(out_dir / "val.csv", VAL_COLS, step if step else None)
@@ -305,20 +325,26 @@ def main(argv=None):
                      "disc": disc.state_dict() if disc else None,
                      "opt_d": opt_d.state_dict() if opt_d else None, "sampler": sampler.state(),
                      "torch_rng": torch.get_rng_state(), "elapsed_s": elapsed,
-                     "best": best}, path)
+                     "best": best, "pre_end": pre_end}, path)
 
     model.train()
     t0, elapsed = time.time(), elapsed0
     acc_sum, acc_n, frames_done, t_last = {}, 0, 0, time.time()
-    while step < total and not stop["flag"]:
+    while step < total and not stop["flag"] and not (budget and elapsed >= budget):
         phase = "pretrain" if step < n_pre else "joint"
         progress = step / max(n_pre, 1) if phase == "pretrain" else (step - n_pre) / max(n_joint, 1)
+        gate = n_pre                                   # train_step: pretrain while step < gate
+        if budget:
+            phase, progress = budget_schedule(elapsed, budget, pre_share)
+            if phase == "joint" and pre_end is None:
+                pre_end = step
+            gate = step + 1 if pre_end is None else pre_end
         base = tc["lr"] if phase == "pretrain" else tc.get("lr_joint", tc["lr"])
         lr = cosine(base, progress, tc["lr_min_ratio"])
         for g in opt_g.param_groups:
             g["lr"] = lr
         batch = sampler.next()
-        parts = train_step(model, disc, opt_g, opt_d, batch, step, n_pre, tc)
+        parts = train_step(model, disc, opt_g, opt_d, batch, step, gate, tc)
         parts.pop("d_stepped")
         step += 1
         for k, v in parts.items():
@@ -326,19 +352,22 @@ def main(argv=None):
         acc_n += 1
         frames_done += batch["ori"].shape[0] * batch["ori"].shape[1]
         elapsed = elapsed0 + time.time() - t0
+        last = step == total or bool(budget and elapsed >= budget)
 
-        if step % tc["log_every"] == 0 or step == total:
+        if step % tc["log_every"] == 0 or last:
             fps = frames_done / max(time.time() - t_last, 1e-9)
             row = {"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}", "lr": f"{lr:.3g}",
                    "frames_per_s": f"{fps:.0f}"}
             row.update({k: f"{acc_sum[k] / acc_n:.5g}" for k in acc_sum})
             tlog.write(row)
             eta = (total - step) * elapsed / max(step, 1) / 60 if not elapsed0 else float("nan")
+            eta = max(budget - elapsed, 0) / 60 if budget else eta
             shown = " ".join(f"{k[5:]}={acc_sum[k] / acc_n:.4g}" for k in acc_sum)
-            print(f"[{cfg['name']}] step {step}/{total} {phase} {shown} lr={lr:.2g} {fps:.0f} frames/s "
+            of = f"{budget / 60:g} min" if budget else total
+            print(f"[{cfg['name']}] step {step}/{of} {phase} {shown} lr={lr:.2g} {fps:.0f} frames/s "
                   f"elapsed {elapsed / 60:.1f} min eta {eta:.1f} min", flush=True)
             acc_sum, acc_n, frames_done, t_last = {}, 0, 0, time.time()
-        if step % tc["val_every"] == 0 or step == total:
+        if step % tc["val_every"] == 0 or last:
             v = validate(model, vb)
             vlog.write({"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}",
                         **{k: f"{x:.5g}" for k, x in v.items()}})
@@ -347,7 +376,7 @@ def main(argv=None):
             if phase == "joint" and v["val_pos_cm"] < best:
                 best = v["val_pos_cm"]
                 checkpoint(out_dir / "best.pt")
-        if step % tc["ckpt_every"] == 0 or step == total or step == n_pre:
+        if step % tc["ckpt_every"] == 0 or last or step == n_pre:
             checkpoint()
     checkpoint()
     if stop["flag"]:
