@@ -64,6 +64,7 @@ class BakeResult:
     bvh: str = ""  # BVH file written
     bvh_error: str = ""  # baked, but the BVH export failed
     seconds: float = 0.0
+    timings: dict = field(default_factory=dict)  # {"import", "solve", "key"} seconds
 
     @property
     def ok(self):
@@ -115,7 +116,9 @@ def bake_file(scene, path, engine, mode, target, action_name=None):
     try:
         solved = solve_take(path, engine, mode)
         obj = target() if callable(target) else target
+        t_key = time.perf_counter()
         action = write_take_action(obj, solved, action_name)
+        res.timings = {**solved.seconds, "key": time.perf_counter() - t_key}
         res.name, res.action, res.armature = solved.name, action.name, obj.name
         res.frames, res.fps, res.filled, res.notes = len(solved), solved.fps, int(solved.filled.sum()), solved.notes
     except GaipError as exc:

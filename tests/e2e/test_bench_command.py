@@ -1,0 +1,30 @@
+"""`python -m gaip_blender bench --quick --json` runs (bpy and torch in one process) and writes
+exactly the documented keys with positive figures. Speed itself is not asserted (shared CI machines)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("bpy")
+pytest.importorskip("torch")
+
+from onnx_fixture import tiny_model  # noqa: E402,F401
+
+ROOT = Path(__file__).resolve().parents[2]
+KEYS = {"offline_fps", "offline_ref_fps", "online_p50_ms", "online_p99_ms", "online_ref_p99_ms",
+        "keys_per_s", "keys_ref_per_s", "bake_10min_s"}
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+
+def test_bench_quick_writes_the_documented_json(tiny_model, tmp_path):
+    out = tmp_path / "bench.json"
+    res = subprocess.run([sys.executable, "-m", "gaip_blender", "bench", "--quick", "--json", str(out),
+                          "--model", str(tiny_model[0])], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    figures = json.loads(out.read_text())
+    assert set(figures) == KEYS
+    assert all(v > 0 for v in figures.values())
+    for label in ("1. offline", "2. online p50", "online p99", "3. keys/s", "4. 10-minute take"):
+        assert label in res.stdout
