@@ -1,6 +1,8 @@
 """Install a built extension zip into an isolated Blender user dir, enable, use, disable, re-enable.
 
-    python install_check.py ZIP USER_DIR      (prints one JSON object; exit 0 even on check failures)
+    python install_check.py ZIP USER_DIR [TAKE MODEL]   (prints one JSON object; exit 0 even on check failures)
+
+With TAKE and MODEL it also bakes TAKE with the installed File > Import operator and that model.
 
 Runs in its own process because bpy may be imported only once per process and
 BLENDER_USER_RESOURCES must be set before that import.
@@ -12,6 +14,7 @@ import traceback
 from pathlib import Path
 
 zip_path, user_dir = Path(sys.argv[1]).resolve(), Path(sys.argv[2]).resolve()
+take_path, model_path = (sys.argv[3], sys.argv[4]) if len(sys.argv) > 4 else (None, None)
 os.environ["BLENDER_USER_RESOURCES"] = str(user_dir)
 
 import bpy  # noqa: E402
@@ -26,7 +29,13 @@ def step(name, ok, detail=""):
 
 
 def classes_present():
-    return {n: hasattr(bpy.types, n) for n in ("GAIP_OT_add_smpl_armature", "GAIP_PT_main")}
+    return {n: hasattr(bpy.types, n) for n in ("GAIP_OT_add_smpl_armature", "GAIP_PT_main",
+                                               "GAIP_OT_import_imu_take", "GAIP_PT_bake")}
+
+
+def import_menu_entries():
+    return [f for f in bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()
+            if getattr(f, "__module__", "").startswith(MODULE)]
 
 
 try:
@@ -47,6 +56,13 @@ try:
     obj = bpy.context.view_layer.objects.active
     step("operator runs", res == {'FINISHED'} and obj is not None and obj.type == 'ARMATURE'
          and len(obj.data.bones) == 24 and "left_hip" in obj.data.bones, res)
+    step("File > Import entry", len(import_menu_entries()) == 1, import_menu_entries())
+    if take_path:
+        res = bpy.ops.gaip.import_imu_take(filepath=take_path, mode='ONLINE', target='__NEW__',
+                                           model_path=model_path)
+        name = Path(take_path).stem
+        step("bake operator runs", res == {'FINISHED'} and name in bpy.data.actions
+             and bpy.context.view_layer.objects.active.animation_data.action.name == name, res)
     pkg = sys.modules[MODULE]
     step("core comes from the installed package", Path(pkg.gaip_blender.__file__).is_relative_to(installed),
          pkg.gaip_blender.__file__)
@@ -54,6 +70,7 @@ try:
         bpy.ops.preferences.addon_disable(module=MODULE)
         step(f"classes gone after disable {cycle}", not any(classes_present().values()), classes_present())
         step(f"operator gone after disable {cycle}", "add_smpl_armature" not in dir(bpy.ops.gaip), "")
+        step(f"menu entry gone after disable {cycle}", not import_menu_entries(), import_menu_entries())
         bpy.ops.preferences.addon_enable(module=MODULE)
         step(f"classes back after enable {cycle + 1}", all(classes_present().values()), classes_present())
     bpy.ops.preferences.addon_disable(module=MODULE)

@@ -13,6 +13,8 @@ import pytest
 
 pytest.importorskip("bpy")
 
+from onnx_fixture import tiny_model  # noqa: E402,F401
+
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -46,12 +48,14 @@ def test_zip_is_built_validated_and_holds_only_the_extension(linux_zip):
     assert 'id = "gaip_mocap"' in manifest and 'blender_version_min = "4.2.0"' in manifest
 
 
-def test_install_enable_use_disable_in_isolated_user_dir(linux_zip, tmp_path):
+def test_install_enable_use_disable_in_isolated_user_dir(linux_zip, tmp_path, tiny_model):
     _, path = linux_zip
     user_dir = tmp_path / "blender-user"
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user_dir))
+    take = ROOT / "examples" / "cmu94_indian_dance.gtake"
     res = subprocess.run([sys.executable, str(Path(__file__).with_name("install_check.py")), str(path),
-                          str(user_dir)], capture_output=True, text=True, env=env, timeout=300)
+                          str(user_dir), str(take), str(tiny_model[0])],
+                         capture_output=True, text=True, env=env, timeout=300)
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("INSTALL_CHECK ")]
     assert res.returncode == 0 and lines, res.stdout[-3000:] + res.stderr[-3000:]
     steps = json.loads(lines[-1][len("INSTALL_CHECK "):])["steps"]
@@ -59,6 +63,7 @@ def test_install_enable_use_disable_in_isolated_user_dir(linux_zip, tmp_path):
     assert not failed, failed
     names = [s["name"] for s in steps]
     for expected in ("install", "enabled", "wheels installed", "extension site-packages on sys.path",
-                     "operator runs", "classes gone after disable 1",
+                     "operator runs", "File > Import entry", "bake operator runs",
+                     "menu entry gone after disable 1", "classes gone after disable 1",
                      "classes gone after disable 2", "disabled at the end"):
         assert expected in names
