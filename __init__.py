@@ -18,17 +18,28 @@ def _menus():
     return ui.menus()  # [(menu type name, draw function)], e.g. the File > Import entry
 
 
+def _properties():
+    from . import operators, ui
+    # [(bpy type name, attribute, property factory)] from each module's PROPERTIES
+    return [p for m in operators.MODULES + ui.MODULES for p in getattr(m, "PROPERTIES", ())]
+
+
 def register():
     import bpy
-    done, appended = [], []
+    done, appended, props = [], [], []
     try:
         for cls in _classes():
             bpy.utils.register_class(cls)
             done.append(cls)
+        for owner, attr, make in _properties():
+            setattr(getattr(bpy.types, owner), attr, make())
+            props.append((owner, attr))
         for menu, draw in _menus():
             getattr(bpy.types, menu).append(draw)
             appended.append((menu, draw))
     except Exception:
+        for owner, attr in reversed(props):
+            delattr(getattr(bpy.types, owner), attr)
         for menu, draw in reversed(appended):  # leave Blender as it was, so enabling again can work
             getattr(bpy.types, menu).remove(draw)
         for cls in reversed(done):
@@ -40,6 +51,9 @@ def unregister():
     import bpy
     for menu, draw in reversed(_menus()):
         getattr(bpy.types, menu).remove(draw)  # removing an entry that is not there is a no-op
+    for owner, attr, _ in reversed(_properties()):
+        if hasattr(getattr(bpy.types, owner), attr):
+            delattr(getattr(bpy.types, owner), attr)
     for cls in reversed(_classes()):
         if getattr(cls, "is_registered", False):
             bpy.utils.unregister_class(cls)

@@ -56,6 +56,8 @@ class BoneMap:
     key: dict
     segment: dict = field(default_factory=dict)
     preset: str = "generic"
+    # Bone that takes the translation (default: the key bone of the mapped joint nearest the pelvis).
+    root_bone: str = ""
     # Custom properties to set on pose bones before solving (Rigify: FK on every limb).
     settings: tuple = ()
 
@@ -88,8 +90,11 @@ MIXAMO = ("Hips", "LeftUpLeg", "RightUpLeg", "Spine", "LeftLeg", "RightLeg", "Sp
           "Head", "LeftArm", "RightArm", "LeftForeArm", "RightForeArm", "LeftHand", "RightHand")
 
 # Rigify (rigify add-on, human metarig, generated): FK controls are keyed, ORG bones show the body
-# (DEF bones follow them). The limbs are switched to FK (IK_FK = 1) and follow their parents.
-_RIGIFY_KEY = {0: "torso", 3: "spine_fk.001", 6: "spine_fk.002", 9: "spine_fk.003", 12: "neck", 15: "head"}
+# (DEF bones follow them). The limbs are switched to FK (IK_FK = 1) and follow their parents
+# (FK_limb_follow = 0). "torso" takes the translation; its rotation is left alone. Rigify's hip chain
+# runs downwards from the torso pivot (spine_fk hangs below spine_fk.001), which the evaluated,
+# closed-loop solve of operators/retarget_rig.py copes with.
+_RIGIFY_KEY = {0: "spine_fk", 3: "spine_fk.001", 6: "spine_fk.002", 9: "spine_fk.003", 12: "neck", 15: "head"}
 _RIGIFY_SEG = {0: "ORG-spine", 3: "ORG-spine.001", 6: "ORG-spine.002", 9: "ORG-spine.003",
                12: "ORG-spine.004", 15: "ORG-spine.006"}
 for _s, _l, _r in (("L", 0, 1), ("R", 1, 0)):
@@ -110,12 +115,13 @@ PRESET_ITEMS = (
 )
 
 
-def _prefix_map(names, wanted):
-    """{joint: name} for bones named prefix + wanted[j] (one prefix for all, e.g. 'mixamorig:')."""
-    names = list(names)
+def _prefix_map(names, wanted, required=22):
+    """{joint: name} for bones named prefix + wanted[j] (one prefix for all, e.g. 'mixamorig:');
+    the first `required` joints (the body without SMPL's hand ends) must all be there."""
+    names = set(names)
     for pre in sorted({n[: len(n) - len(w)] for n in names for w in wanted if n.endswith(w)}, key=len):
-        found = {j: pre + w for j, w in enumerate(wanted) if w and pre + w in names}
-        if len(found) >= len([w for w in wanted if w]):
+        found = {j: pre + w for j, w in enumerate(wanted) if pre + w in names}
+        if all(j in found for j in range(required)):
             return found
     return None
 
@@ -127,8 +133,9 @@ def preset_map(preset, bone_names):
         m = _prefix_map(names, MIXAMO)
         return BoneMap(m, preset="mixamo") if m else None
     if preset == "rigify":
-        if all(n in names for n in _RIGIFY_KEY.values()) and all(n in names for n in _RIGIFY_SEG.values()):
-            return BoneMap(dict(_RIGIFY_KEY), dict(_RIGIFY_SEG), preset="rigify", settings=RIGIFY_SETTINGS)
+        if all(n in names for n in list(_RIGIFY_KEY.values()) + list(_RIGIFY_SEG.values()) + ["torso"]):
+            return BoneMap(dict(_RIGIFY_KEY), dict(_RIGIFY_SEG), preset="rigify", root_bone="torso",
+                           settings=RIGIFY_SETTINGS)
         return None
     if preset == "smplx":
         m = _prefix_map(names, JOINT_NAMES)
@@ -269,6 +276,18 @@ def shortest_rotation(v, u):
     return np.eye(3) + s * kx + (1 - c) * kx @ kx
 
 
+def shortest_rotations(v, u):
+    """(T,3,3) rotations taking each v[t] onto u[t] along the shortest arc (vectorised)."""
+    v = np.asarray(v, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    out = np.empty(v.shape[:-1] + (3, 3))
+    for t in range(len(v)):
+        out[t] = shortest_rotation(v[t], u[t])
+    return out
+
+
 def smpl_segment_child(j, mapped=None):
     """The joint a segment j points at (its main child), or None for a leaf.
 
@@ -337,7 +356,7 @@ class RetargetPlan:
     def __init__(self, bone_map, rest, parents):
         self.map = bone_map
         missing = sorted({n for n in list(bone_map.key.values()) + list(bone_map.segment.values())
-                          if n not in rest})
+                          + ([bone_map.root_bone] if bone_map.root_bone else []) if n not in rest})
         if missing:
             raise InputError(f"bones not in the armature: {', '.join(missing)}", field="bone map")
         self.joints = bone_map.joints
@@ -346,9 +365,12 @@ class RetargetPlan:
         self.frame, self.scale = fit_frame(seg_heads)
         smpl = rest_joints()
         mapped = set(self.joints)
-        s = {}
+        s, dirs = {}, {}
+        self.spans = []
         for j in sorted(self.joints, key=_depth):
             c = smpl_segment_child(j, mapped)
+            if c is not None and c != smpl_segment_child(j):
+                self.spans.append((j, c))
             if c is None:  # leaf: keep the parent's alignment (SMPL's local rotation stays)
                 p = PARENTS[j]
                 while p >= 0 and p not in s:
@@ -359,11 +381,17 @@ class RetargetPlan:
             v = _unit(seg_heads[c] - seg_heads[j], f"segment {bone_map.segment[j]!r} -> "
                                                    f"{bone_map.segment[c]!r}")
             s[j] = shortest_rotation(v, u)
+            dirs[j] = v
+        # (index in joints, joint, mapped child, target rest direction) of segments spanning joints
+        self.spans = [(self.joints.index(j), j, c, dirs[j]) for j, c in self.spans]
         self.align = np.array([s[j] for j in self.joints])                   # (n,3,3)
         self.key_names = [bone_map.key[j] for j in self.joints]
         self.key_rest = np.array([rest[n][:3, :3] for n in self.key_names])  # (n,3,3)
+        self.seg_names = [bone_map.segment[j] for j in self.joints]
+        self.seg_rest = np.array([rest[n][:3, :3] for n in self.seg_names])
         self.root = bone_map.root_joint()
         self.root_index = self.joints.index(self.root)
+        self.root_bone = bone_map.root_bone or bone_map.key[self.root]
         root_key = rest[bone_map.key[self.root]]
         self.root_key_head = root_key[:3, 3].copy()
         self.root_seg_head = seg_heads[self.root].copy()
@@ -381,23 +409,37 @@ class RetargetPlan:
         local_rots = np.asarray(local_rots, dtype=np.float64)
         if local_rots.ndim != 4 or local_rots.shape[1:] != (NUM_JOINTS, 3, 3):
             raise InputError(f"SMPL rotations must be (T,24,3,3), got {local_rots.shape}", field="local_rots")
-        glob, _ = forward_kinematics(local_rots)
+        glob, pos = forward_kinematics(local_rots)
         a = self.frame
-        g = a @ glob[:, self.joints] @ a.T
-        return g @ self.align
+        r = a @ glob[:, self.joints] @ a.T @ self.align
+        # A segment that spans several SMPL joints (a rig with fewer spine bones) is swung onto the
+        # posed direction towards its mapped child; for a direct child this is the identity.
+        for i, j, c, v in self.spans:
+            d = (pos[:, c] - pos[:, j]) @ a.T
+            cur = r[:, i] @ v
+            r[:, i] = shortest_rotations(cur, d) @ r[:, i]
+        return r
 
     def key_matrices(self, local_rots):
         """(T,n,3,3) armature-space orientations W_j = R_j B_j the key bones must take."""
         return self.world_rotations(local_rots) @ self.key_rest
 
-    def root_heads(self, local_rots, trans):
-        """(T,3) armature-space head of the root key bone so that the root segment's head sits at
-        scale * A @ (SMPL pelvis world position), given the root's rotation."""
+    def segment_matrices(self, local_rots):
+        """(T,n,3,3) armature-space orientations the segment bones must end up with (R_j B_seg_j)."""
+        return self.world_rotations(local_rots) @ self.seg_rest
+
+    def pelvis_targets(self, local_rots, trans):
+        """(T,3) where the root segment bone's head must be: scale * A @ SMPL pelvis (armature space)."""
         trans = np.asarray(trans, dtype=np.float64)
         if trans.ndim != 2 or trans.shape[1] != 3 or len(trans) != len(local_rots):
             raise InputError(f"translation must be ({len(local_rots)},3), got {trans.shape}", field="trans")
         _, pos = forward_kinematics(np.asarray(local_rots, dtype=np.float64), trans)
-        pelvis = self.scale * pos[:, 0] @ self.frame.T
+        return self.scale * pos[:, 0] @ self.frame.T
+
+    def root_heads(self, local_rots, trans):
+        """(T,3) armature-space head of the root key bone so that the root segment's head sits at
+        scale * A @ (SMPL pelvis world position), given the root's rotation."""
+        pelvis = self.pelvis_targets(local_rots, trans)
         r0 = self.world_rotations(local_rots)[:, self.root_index]
         return pelvis - r0 @ (self.root_seg_head - self.root_key_head)
 
@@ -405,8 +447,12 @@ class RetargetPlan:
         """Analytic solve (rigs without constraints between key bones).
 
         Returns ({key bone: (T,4) wxyz basis quaternions}, root location (T,3) in the root key bone's
-        rest frame or None). Assumes the root key bone's own parents stay at rest.
+        rest frame or None). Assumes the root key bone's own parents stay at rest, and that the root
+        key bone takes the translation (else use the evaluated solve).
         """
+        if self.root_bone != self.key_names[self.root_index]:
+            raise InputError(f"the analytic solve keys the translation on {self.key_names[self.root_index]!r}, "
+                             f"the map asks for {self.root_bone!r}: use the evaluated solve", field="method")
         r = self.world_rotations(local_rots)
         anc = self.ancestors
         r_anc = np.where((anc >= 0)[None, :, None, None], r[:, np.maximum(anc, 0)], np.eye(3))

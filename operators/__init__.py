@@ -1,8 +1,9 @@
 """Blender operators (thin bpy layer over gaip_blender). Each module listed in MODULES exposes
 CLASSES, a tuple of bpy classes registered in order and unregistered in reverse."""
 from . import add_armature, bake, batch_bake
+from . import retarget_rig
 
-MODULES = (add_armature, bake, batch_bake)
+MODULES = (add_armature, bake, batch_bake, retarget_rig)
 
 
 def classes():
