@@ -10,6 +10,7 @@ in the SMPL frame (calibrated by DIP); six sensors = DIP sensors [7,8,11,12,0,2]
 keys `ori` (T,6,3,3), `acc` (T,6,3), `gt`, sensors L_LowLeg, R_LowLeg, L_LowArm, R_LowArm, Head, Pelvis.
 NaNs (DIP has them) become invalid samples that the engine holds (gaip_blender.sample_fill).
 """
+import io
 import pickle
 from pathlib import Path
 
@@ -34,26 +35,66 @@ _ALLOWED = {
 }
 
 
+class _ArrayToken:
+    """Stands for numpy.ndarray inside a pickle: it may only be handed to _reconstruct, never called."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __call__(self, *args, **kwargs):
+        raise InputError("refused to load: the pickle calls numpy.ndarray directly (an allocation "
+                         "without data)", path=self.path)
+
+
 class RestrictedUnpickler(pickle.Unpickler):
     def __init__(self, file, path):
         super().__init__(file, encoding="latin1")
         self.path = path
+        self._ndarray = _ArrayToken(path)
 
     def find_class(self, module, name):
         if (module, name) in _ALLOWED:
-            return super().find_class(module, name)
+            found = super().find_class(module, name)
+            if name == "ndarray":
+                return self._ndarray
+            if name == "_reconstruct":
+                return lambda cls, shape, dtype: self._reconstruct(found, cls, shape, dtype)
+            return found
         raise InputError(f"refused to load: the pickle asks for {module}.{name}, which is not a numpy "
                          "array or a plain container (pickles can run code; this one was not run)",
                          path=self.path)
+
+    def _reconstruct(self, real, cls, shape, dtype):
+        """numpy pickles an array as _reconstruct(ndarray, (0,), b'b') + a state whose data bytes are
+        checked against its shape. Anything else could allocate without data (found by fuzzing: a 1 KB
+        pickle calling ndarray((10**6, 17, 3, 3)) made the importer take 1.2 GB)."""
+        if cls is not self._ndarray or tuple(shape) != (0,):
+            raise InputError("refused to load: the pickle builds an array in a way numpy never writes",
+                             path=self.path)
+        return real(np.ndarray, (0,), dtype)
 
     def persistent_load(self, pid):
         raise InputError("refused to load: the pickle uses persistent ids", path=self.path)
 
 
+def _check_opcodes(data, path):
+    """Walk the opcodes without running them (pickletools parses, never calls anything) and refuse
+    memo indices no pickler writes: the C unpickler grows its memo table to the largest index, so a
+    300-byte file asking for index 10^9 would make it allocate gigabytes (found by fuzzing)."""
+    import pickletools
+
+    for count, (op, arg, _pos) in enumerate(pickletools.genops(data)):
+        if op.name in ("PUT", "BINPUT", "LONG_BINPUT", "GET", "BINGET", "LONG_BINGET") and int(arg) > count:
+            raise InputError(f"refused to load: the pickle uses memo index {int(arg)} after only {count} "
+                             "opcodes (not written by a pickler)", path=path)
+
+
 def safe_load(path):
     try:
         with open(path, "rb") as f:
-            obj = RestrictedUnpickler(f, path).load()
+            data = f.read()  # whole file first: declared lengths can then never exceed what exists
+        _check_opcodes(io.BytesIO(data), path)
+        obj = RestrictedUnpickler(io.BytesIO(data), path).load()
     except InputError:
         raise
     except OSError as exc:

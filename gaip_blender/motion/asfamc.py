@@ -35,6 +35,19 @@ def _floats(parts, path, lineno, n=None):
     return vals
 
 
+# keys that must be followed by a value, per section (a bare key is an InputError, found by fuzzing)
+_NEEDS_VALUE = {"units": ("length", "angle"), "root": ("axis",), "bonedata": ("name",)}
+_ROOT_CHANNELS = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+_BONE_DOFS = ("rx", "ry", "rz", "tx", "ty", "tz", "l")
+
+
+def _axis_order(text, path, lineno):
+    order = text.upper()
+    if sorted(order) != ["X", "Y", "Z"]:
+        raise InputError(f"axis order must be a permutation of XYZ, not {text!r}", path=path, line=lineno)
+    return order
+
+
 def _extrinsic(angles_deg, order):
     """Extrinsic rotation in `order` (e.g. 'XYZ': first X, then Y, then Z about fixed axes)."""
     order = order.upper()
@@ -57,6 +70,8 @@ def read_asf(path):
             section = parts[0][1:].lower()
             continue
         key = parts[0].lower()
+        if len(parts) < 2 and key in _NEEDS_VALUE.get(section, ()):
+            raise InputError(f"{parts[0]!r} needs a value", path=path, line=lineno)
         if section == "units":
             if key == "length":
                 length_unit = _floats(parts[1:2], path, lineno, 1)[0]
@@ -67,8 +82,10 @@ def read_asf(path):
         elif section == "root":
             if key == "order":
                 root["order"] = [p.upper() for p in parts[1:]]
+                if any(o not in _ROOT_CHANNELS for o in root["order"]):
+                    raise InputError(f"root order must use {' '.join(_ROOT_CHANNELS)}", path=path, line=lineno)
             elif key == "axis":
-                root["axis"] = parts[1].upper()
+                root["axis"] = _axis_order(parts[1], path, lineno)
             elif key in ("position", "orientation"):
                 root[key] = _floats(parts[1:4], path, lineno, 3)
         elif section == "bonedata":
@@ -89,9 +106,11 @@ def read_asf(path):
                 cur["length"] = _floats(parts[1:2], path, lineno, 1)[0]
             elif key == "axis":
                 cur["axis"] = _floats(parts[1:4], path, lineno, 3)
-                cur["axis_order"] = parts[4].upper() if len(parts) > 4 else "XYZ"
+                cur["axis_order"] = _axis_order(parts[4], path, lineno) if len(parts) > 4 else "XYZ"
             elif key == "dof":
                 cur["dof"] = [p.lower() for p in parts[1:]]
+                if any(d not in _BONE_DOFS for d in cur["dof"]):
+                    raise InputError(f"dof must use {' '.join(_BONE_DOFS)}", path=path, line=lineno)
         elif section == "hierarchy":
             if key in ("begin", "end"):
                 continue

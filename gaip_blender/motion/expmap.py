@@ -35,6 +35,8 @@ def load_skeleton(path):
         raise InputError(f"cannot read: {exc.strerror}", path=path) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text ({exc.reason})", path=path) from None
     try:
         parents = np.array(doc["parent"], dtype=int)
         offsets = np.array(doc["offset"], dtype=np.float64)

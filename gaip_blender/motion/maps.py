@@ -94,6 +94,8 @@ def load_map(spec):
         raise InputError(f"cannot read skeleton map: {exc.strerror}", path=p) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg}", path=p, line=exc.lineno) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text ({exc.reason})", path=p) from None
     return parse_map(doc, p)
 
 
