@@ -7,11 +7,12 @@ from .armature import SCHEME_ITEMS, build_smpl_armature
 class GAIP_OT_add_smpl_armature(bpy.types.Operator):
     """Add a 24-bone SMPL armature at the neutral rest pose, z-up, at the 3D cursor"""
     bl_idname = "gaip.add_smpl_armature"
-    bl_label = "Add SMPL Armature"
+    bl_label = "Add SMPL armature"
     bl_options = {'REGISTER', 'UNDO'}
 
-    scheme: bpy.props.EnumProperty(name="Bone Names", items=SCHEME_ITEMS, default='smpl')
-    name: bpy.props.StringProperty(name="Name", default="SMPL")
+    scheme: bpy.props.EnumProperty(name="Bone names", items=SCHEME_ITEMS, default='smpl',
+                                   description="Naming scheme of the new armature's bones")
+    name: bpy.props.StringProperty(name="Name", default="SMPL", description="Name of the new armature")
 
     @classmethod
     def poll(cls, context):

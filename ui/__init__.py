@@ -1,9 +1,9 @@
 """Blender UI (panels, menu entries). Each module listed in MODULES exposes CLASSES, registered in
 order, and may expose MENUS: (menu type name, draw function) pairs appended to Blender's menus."""
 from . import bake_panel, panel
-from . import retarget_panel
+from . import preferences, retarget_panel
 
-MODULES = (panel, bake_panel, retarget_panel)
+MODULES = (panel, bake_panel, retarget_panel, preferences)
 
 
 def classes():

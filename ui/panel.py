@@ -14,7 +14,7 @@ class GAIP_PT_main(bpy.types.Panel):
         layout = self.layout
         col = layout.column(align=True)
         col.label(text="Armature")
-        col.operator_menu_enum("gaip.add_smpl_armature", "scheme", text="Add SMPL Armature",
+        col.operator_menu_enum("gaip.add_smpl_armature", "scheme", text="Add SMPL armature",
                                icon='ARMATURE_DATA')
 
 

@@ -1,0 +1,55 @@
+"""Extension preferences (Edit > Preferences > Add-ons > GAIP Mocap).
+
+Other modules read them with `get_preferences(context)`; it returns None when the extension runs
+unregistered (tests that import the package without enabling it), so callers keep their defaults.
+"""
+import bpy
+
+# The extension's own package: this module is <package>.ui.preferences.
+PACKAGE = __package__.rpartition(".")[0]
+
+PROTOCOL_ITEMS = (
+    ('gaip', "GAIP line", "One hub with all six sensors on one port, GAIP's text line protocol"),
+    ('witmotion', "WitMotion", "WitMotion WT901 family: one sensor per port, 11-byte frames"),
+)
+
+
+class GAIP_AP_preferences(bpy.types.AddonPreferences):
+    bl_idname = PACKAGE
+
+    model_file: bpy.props.StringProperty(
+        name="Model", subtype='FILE_PATH', default="",
+        description="ONNX model used to solve takes (empty: the model shipped with the extension)")
+    protocol: bpy.props.EnumProperty(
+        name="Protocol", items=PROTOCOL_ITEMS, default='gaip',
+        description="Serial protocol of your sensors, used when a live capture starts")
+    port: bpy.props.StringProperty(
+        name="Port", default="",
+        description="Serial port or URL of the sensors, e.g. /dev/ttyUSB0, COM3 or socket://host:port "
+                    "(empty: pick one when capturing)")
+    fps: bpy.props.IntProperty(
+        name="Frame rate", default=60, min=1, max=240,
+        description="Frames per second of baked actions; the model itself runs at 60")
+    take_folder: bpy.props.StringProperty(
+        name="Take folder", subtype='DIR_PATH', default="",
+        description="Folder where recorded takes are saved (empty: next to the blend file)")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.prop(self, "model_file")
+        col = layout.column(heading="Sensors")
+        col.prop(self, "protocol")
+        col.prop(self, "port")
+        layout.prop(self, "fps")
+        layout.prop(self, "take_folder")
+
+
+def get_preferences(context=None):
+    """The extension's AddonPreferences, or None if it is not enabled as an add-on."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(PACKAGE)
+    return addon.preferences if addon is not None else None
+
+
+CLASSES = (GAIP_AP_preferences,)
