@@ -16,6 +16,9 @@ def declared_properties(extension):
     out = []
     for cls in extension._classes():
         rna = cls.bl_rna
+        if issubclass(cls, bpy.types.Operator):  # cls.bl_rna would give Operator's own `name`
+            mod, fn = cls.bl_idname.split(".")
+            rna = getattr(getattr(bpy.ops, mod), fn).get_rna_type()
         for name in getattr(cls, "__annotations__", {}):
             prop = rna.properties.get(name)
             if prop is not None:
