@@ -28,7 +28,8 @@ from pathlib import Path
 from .train import apply_overrides, load_config
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-# (short name, label, config file, role): peers go into Tables 3/4, ablations into Table 5.
+# (short name, label, config file, role): peers go into Tables 3/4, ablations into Table 5,
+# investigations (GAIP with one change that differs between it and a peer) into their own table.
 VARIANTS = [
     ("gaip", "GAIP", "compare_gaip.json", "both"),
     ("v1", "GAIP-V1 (w/o s-GC)", "compare_v1_no_sgc.json", "ablation"),
@@ -37,6 +38,7 @@ VARIANTS = [
     ("uni", "GAIP-Uni (one adjacency)", "compare_uni.json", "ablation"),
     ("transpose", "TransPose-like", "compare_transpose.json", "peer"),
     ("dip", "DIP-like", "compare_dip.json", "peer"),
+    ("gaip_acc30", "GAIP acc/30", "compare_gaip_acc30.json", "investigation"),
 ]
 FIRST = ("dip",)   # trained first: its online evaluation is the slowest, so it overlaps other trainings
 

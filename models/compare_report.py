@@ -163,19 +163,23 @@ def write_report(results, args, command, seconds):
                    if (r.get("eval") or {}).get("results", {}).get(s)), None) for s in splits}
     md += ["Ground-truth jitter for reference: " + ", ".join(
         f"{s} {v:.2f}" for s, v in gt.items() if v is not None) + " (100 m/s^3).", ""]
-    ref = [r for r in results if r["short"] == "gaip"] + [r for r in results if r["role"] == "extra"]
+    ref = ([r for r in results if r["short"] == "gaip"] + [r for r in results if r["short"] == "transpose"]
+           + [r for r in results if r["role"] in ("investigation", "extra")])
     blocks = [("Table 3 — offline, GAIP vs peers", peers, "offline"),
               ("Table 4 — online, GAIP vs peers", peers, "online"),
               ("Table 5 — offline ablations", ablations, "offline"),
               ("Table 5b — online ablations", ablations, "online")]
     if len(ref) > 1:
-        blocks += [("Training length — GAIP under the budget vs longer runs (offline)", ref, "offline"),
-                   ("Training length — online", ref, "online")]
+        blocks += [("Investigations — offline", ref, "offline"), ("Investigations — online", ref, "online")]
     summary = []
     for title, rows, mode in blocks:
         if not rows:
             continue
-        md += [f"## {title}", "", table(rows, splits, mode), ""]
+        md += [f"## {title}", ""]
+        if rows is ref:
+            md += ["GAIP with one input or schedule change (same budget), beside the TransPose-like peer; runs "
+                   "passed with --extra were trained elsewhere with their own schedule (not budget-matched).", ""]
+        md += [table(rows, splits, mode), ""]
         if rows is not ref:
             won, total = wins(rows, splits, mode)
             summary.append(f"- {title}: GAIP has the lowest mean in {won} of {total} (split, metric) cells.")
