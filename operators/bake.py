@@ -73,7 +73,7 @@ class BakeSettings:
     mode: bpy.props.EnumProperty(name="Mode", items=MODE_ITEMS, default='OFFLINE')
     target: bpy.props.EnumProperty(name="Armature", items=armature_target_items,
                                    description="Armature to key, or a new SMPL armature")
-    scheme: bpy.props.EnumProperty(name="New Armature Bones", items=SCHEME_ITEMS, default='smpl')
+    scheme: bpy.props.EnumProperty(name="New armature bones", items=SCHEME_ITEMS, default='smpl')
     model_path: bpy.props.StringProperty(name="Model", subtype='FILE_PATH', default="",
                                          description="ONNX model with its .json card beside it "
                                                      "(empty: the shipped model)")
@@ -89,7 +89,7 @@ class BakeSettings:
 class GAIP_OT_import_imu_take(BakeSettings, bpy.types.Operator, ImportHelper):
     """Bake six-IMU recordings (GAIP take, DIP-IMU .pkl, Xsens MVNX, CSV) to one Action per take"""
     bl_idname = "gaip.import_imu_take"
-    bl_label = "Import IMU Take (GAIP)"
+    bl_label = "Import IMU take (GAIP)"
     bl_options = {'REGISTER', 'UNDO'}
 
     filter_glob: bpy.props.StringProperty(default="*.gtake;*.pkl;*.mvnx;*.csv", options={'HIDDEN'})

@@ -12,14 +12,16 @@ from .bake import BakeSettings, run_bake
 class GAIP_OT_batch_bake_folder(BakeSettings, bpy.types.Operator):
     """Bake every IMU file (.gtake, .pkl, .mvnx, .csv) in a folder, one Action per file"""
     bl_idname = "gaip.batch_bake_folder"
-    bl_label = "Batch Bake Folder (GAIP)"
+    bl_label = "Batch bake folder (GAIP)"
     bl_options = {'REGISTER', 'UNDO'}
 
-    directory: bpy.props.StringProperty(name="Folder", subtype='DIR_PATH')
-    recursive: bpy.props.BoolProperty(name="Include Subfolders", default=True)
+    directory: bpy.props.StringProperty(name="Folder", subtype='DIR_PATH',
+                                         description="Folder whose IMU files are baked")
+    recursive: bpy.props.BoolProperty(name="Include subfolders", default=True,
+                                       description="Also bake the IMU files in subfolders")
     export_bvh: bpy.props.BoolProperty(name="Export BVH", default=False,
                                        description="Also write each baked take as BVH (Blender's exporter)")
-    bvh_directory: bpy.props.StringProperty(name="BVH Folder", subtype='DIR_PATH', default="",
+    bvh_directory: bpy.props.StringProperty(name="BVH folder", subtype='DIR_PATH', default="",
                                             description="Where the BVH files go (empty: beside each take)")
 
     @classmethod

@@ -30,7 +30,7 @@ def shipped_model_label():
 
 class GAIP_PT_bake(bpy.types.Panel):
     bl_idname = "GAIP_PT_bake"
-    bl_label = "Bake IMU Takes"
+    bl_label = "Bake IMU takes"
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
     bl_category = "GAIP"
@@ -41,11 +41,11 @@ class GAIP_PT_bake(bpy.types.Panel):
         text, icon = shipped_model_label()
         layout.label(text=text, icon=icon)
         col = layout.column(align=True)
-        op = col.operator("gaip.import_imu_take", text="Bake Take(s), Offline", icon='IMPORT')
+        op = col.operator("gaip.import_imu_take", text="Bake take(s), offline", icon='IMPORT')
         op.mode = 'OFFLINE'
-        op = col.operator("gaip.import_imu_take", text="Bake Take(s), Online", icon='IMPORT')
+        op = col.operator("gaip.import_imu_take", text="Bake take(s), online", icon='IMPORT')
         op.mode = 'ONLINE'
-        layout.operator("gaip.batch_bake_folder", text="Batch Bake Folder…", icon='FILE_FOLDER')
+        layout.operator("gaip.batch_bake_folder", text="Batch bake folder…", icon='FILE_FOLDER')
         obj = context.active_object
         anim = obj.animation_data if obj is not None and obj.type == 'ARMATURE' else None
         if anim is not None and anim.action is not None and "gaip_mode" in anim.action:
