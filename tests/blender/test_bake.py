@@ -200,3 +200,13 @@ def test_menu_entry_and_panel_section(extension):
     mode = bpy.ops.gaip.import_imu_take.get_rna_type().properties["mode"]
     assert [i.name for i in mode.enum_items] == ["Offline (bidirectional, best quality)",
                                                 "Online (live-equivalent)"]
+
+
+def test_several_selected_files_become_one_action_each_on_one_armature(empty_scene, takes, model):
+    folder, good, bad = takes
+    res = bpy.ops.gaip.import_imu_take(directory=str(folder), files=[{"name": p.name} for p in good],
+                                       mode='ONLINE', target='__NEW__', model_path=model)
+    assert res == {'FINISHED'}
+    assert sorted(a.name for a in bpy.data.actions) == ["jump", "walk"]
+    assert [o.name for o in bpy.data.objects if o.type == 'ARMATURE'] == ["SMPL"]
+    assert bpy.data.objects["SMPL"].animation_data.action.name == "jump"  # the last one selected
