@@ -2,6 +2,7 @@
 import bpy
 
 from .armature import SCHEME_ITEMS, build_smpl_armature
+from .mannequin import build_mannequin
 
 
 class GAIP_OT_add_smpl_armature(bpy.types.Operator):
@@ -13,6 +14,8 @@ class GAIP_OT_add_smpl_armature(bpy.types.Operator):
     scheme: bpy.props.EnumProperty(name="Bone names", items=SCHEME_ITEMS, default='smpl',
                                    description="Naming scheme of the new armature's bones")
     name: bpy.props.StringProperty(name="Name", default="SMPL", description="Name of the new armature")
+    mannequin: bpy.props.BoolProperty(name="Mannequin", default=True,
+                                      description="Add a light body mesh that follows the armature")
 
     @classmethod
     def poll(cls, context):
@@ -21,6 +24,8 @@ class GAIP_OT_add_smpl_armature(bpy.types.Operator):
     def execute(self, context):
         obj = build_smpl_armature(context.collection or context.scene.collection, self.name,
                                   self.scheme, location=context.scene.cursor.location.copy())
+        if self.mannequin:
+            build_mannequin(obj)
         for other in context.selected_objects:
             other.select_set(False)
         obj.select_set(True)
