@@ -14,7 +14,11 @@ from .sensor_map import map_sensors
 
 def _calibration_arrays(cal, n_sensors, path):
     try:
-        r_gi = np.asarray(cal.get("R_GI", np.eye(3)), dtype=np.float64).reshape(3, 3)
+        if "R_GI_per_sensor" in cal:  # sensors with their own IMU world frames (calibration.to_dict)
+            r_gi = np.asarray(cal["R_GI_per_sensor"], dtype=np.float64).reshape(n_sensors, 3, 3)
+        else:
+            r_gi = np.broadcast_to(np.asarray(cal.get("R_GI", np.eye(3)), dtype=np.float64).reshape(3, 3),
+                                   (n_sensors, 3, 3))
         r_bs = np.asarray(cal.get("R_BS", [np.eye(3)] * n_sensors), dtype=np.float64).reshape(n_sensors, 3, 3)
         off = np.asarray(cal.get("acc_offset", [[0.0] * 3] * n_sensors), dtype=np.float64).reshape(n_sensors, 3)
     except (AttributeError, TypeError, ValueError) as exc:
@@ -39,7 +43,7 @@ def apply_calibrations(quat, acc, calibrations, path):
         r_gi, r_bs, off = _calibration_arrays(cal, n_sensors, path)
         sl = slice(int(first), int(stop))
         ori[sl] = r_gi @ r_is[sl] @ r_bs
-        acc_m[sl] = np.einsum("ij,tsj->tsi", r_gi, acc[sl].astype(np.float64)) - off
+        acc_m[sl] = np.einsum("sij,tsj->tsi", r_gi, acc[sl].astype(np.float64)) - off
     return ori, acc_m
 
 
