@@ -320,9 +320,12 @@ def _read_header(buf, path):
         header = json.loads(head.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"take header is not valid JSON: {exc}", path=path, field="header") from None
+    if not isinstance(header, dict):
+        raise InputError("take header is not a JSON object", path=path, field="header")
     for key in ("fps", "sensor_labels", "record_size", "record_fields"):
         if key not in header:
             raise InputError("take header lacks a required key", path=path, field=key)
+    _check_header_types(header, path)
     try:
         dt = _dtype(header["record_fields"])
     except (TypeError, ValueError) as exc:
@@ -335,6 +338,27 @@ def _read_header(buf, path):
     if dt.itemsize != header["record_size"] or dt.fields["crc"][1] != dt.itemsize - 4 or dt.fields["tag"][1] != 0:
         raise InputError("record layout does not match record_size", path=path, field="record_size")
     return header, dt, end + 4
+
+
+def _check_header_types(header, path):
+    """Types of the header values the reader uses (a CRC-valid header can still hold anything; found
+    by fuzzing: "fps": null or "sensor_labels": 5 raised TypeError)."""
+    fps = header["fps"]
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not np.isfinite(fps) or fps <= 0:
+        raise InputError(f"fps must be a positive number, not {fps!r}", path=path, field="fps")
+    labels = header["sensor_labels"]
+    if not isinstance(labels, list) or not labels or not all(isinstance(s, str) for s in labels):
+        raise InputError("sensor_labels must be a non-empty list of names", path=path, field="sensor_labels")
+    size = header["record_size"]
+    if isinstance(size, bool) or not isinstance(size, int):
+        raise InputError(f"record_size must be an integer, not {size!r}", path=path, field="record_size")
+    fields_ = header["record_fields"]
+    if not isinstance(fields_, list) or not all(isinstance(f, list) and len(f) == 3 and isinstance(f[0], str)
+                                               for f in fields_):
+        raise InputError("record_fields must be a list of [name, dtype, shape]", path=path, field="record_fields")
+    for key in ("calibration", "metadata"):
+        if header.get(key) is not None and not isinstance(header[key], dict):
+            raise InputError(f"{key} must be a JSON object or null", path=path, field=key)
 
 
 def read_take(path, strict=False):

@@ -234,7 +234,7 @@ def dip_seeds():
     odd = {"imu_ori": np.zeros((0, 17, 3, 3)), "imu_acc": np.zeros((0, 17, 3)), "gt": np.zeros((0, 72))}
     flat = {"ori": np.ones((2, 6, 9), np.float16), "acc": np.ones((2, 18), np.int32), "gt": [1, 2.0, "x"]}
     return [pickle.dumps(dip, protocol=2), pickle.dumps(tc, protocol=4), pickle.dumps(dip, protocol=0),
-            pickle.dumps(odd, protocol=2), pickle.dumps(flat, protocol=2)]
+            pickle.dumps(odd, protocol=4), pickle.dumps(flat, protocol=4)]
 
 
 def run_dip(data, workdir):

@@ -109,6 +109,8 @@ def _array(data, key, path, tail):
     arr = data.get(key)
     if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "fiu" or arr.ndim < 2:
         raise InputError(f"expected a numeric (T, ...) array under {key!r}", path=path, field=key)
+    if arr.shape[0] == 0:
+        raise InputError(f"{key!r} has no frames", path=path, field=key)
     per = int(np.prod(tail))
     if arr[0].size % per:
         raise InputError(f"{key!r} has shape {arr.shape}, not (T, N, {', '.join(map(str, tail))})",

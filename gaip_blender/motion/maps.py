@@ -42,12 +42,20 @@ class SkeletonMap:
         return smpl, marks
 
 
+def _as_int(value):
+    """int(value), or None for what int() refuses (a JSON null, list, "x": found by fuzzing)."""
+    try:
+        return int(value)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
 def parse_map(doc, origin="<map>"):
     if not isinstance(doc, dict):
         raise InputError("a skeleton map must be a JSON object", path=origin)
     if doc.get("format", "gaip-skeleton-map") != "gaip-skeleton-map":
         raise InputError(f"unknown map format {doc.get('format')!r}", path=origin, field="format")
-    if int(doc.get("version", 1)) != 1:
+    if _as_int(doc.get("version", 1)) != 1:
         raise InputError(f"unsupported map version {doc.get('version')!r}", path=origin, field="version")
     joints = doc.get("joints")
     if not isinstance(joints, dict) or not all(isinstance(v, str) for v in joints.values()):
@@ -65,7 +73,7 @@ def parse_map(doc, origin="<map>"):
         raise InputError(f"'rest' must be \"zero\", \"synthesize\", \"auto\" or {{\"tpose_frame\": N}}, "
                          f"not {rest!r}", path=origin, field="rest")
     units = doc.get("units", "auto")
-    if not (units == "auto" or units in UNITS or (isinstance(units, (int, float)) and units > 0)):
+    if not (units == "auto" or (isinstance(units, str) and units in UNITS) or (isinstance(units, (int, float)) and units > 0)):
         raise InputError(f"'units' must be auto, m, cm, mm, inch or metres per unit, not {units!r}",
                          path=origin, field="units")
     up = doc.get("up", "auto")
