@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.gaip-requirements
 
-.PHONY: demo test build venv clean
+.PHONY: demo test build venv venv42 clean
 
 venv: $(STAMP)
 
@@ -18,6 +18,18 @@ $(STAMP): requirements.txt
 	fi
 	$(PY) -m pip install --quiet -r requirements.txt
 	@cp requirements.txt $(STAMP)
+
+# Blender 4.2 LTS check: a second venv with bpy 4.2.x (~1 GB); tests/blender/test_blender_42.py runs
+# the keyframing, pose, retarget, mannequin and bake checks under it when it exists (~10 s).
+VENV42 ?= .venv42
+venv42: $(VENV42)/.gaip-bpy42
+
+$(VENV42)/.gaip-bpy42:
+	@command -v $(PYTHON) >/dev/null || { echo "$(PYTHON) not found: bpy 4.2 needs Python 3.11"; exit 1; }
+	@[ -x "$(VENV42)/bin/python" ] || $(PYTHON) -m venv $(VENV42)
+	$(VENV42)/bin/python -m pip install --quiet "bpy==4.2.*" numpy==1.26.4 onnxruntime==1.32.0 pyserial==3.5 \
+	  pytest==9.2.0 hypothesis==6.173.2
+	@touch $@
 
 build: $(STAMP)
 	$(PY) scripts/build_extension.py --output-dir dist

@@ -83,9 +83,16 @@ def build_rig(collection, names, arm_down_deg=0.0, scale=1.0, unit=1.0, rng=None
     return obj
 
 
-def generate_rigify(scene):
+@pytest.fixture
+def rigify_enabled():
+    """Blender's own rigify add-on, enabled for one test (bpy 4.2 crashes at exit if left on)."""
     import addon_utils
     addon_utils.enable("rigify", default_set=True)
+    yield
+    addon_utils.disable("rigify", default_set=True)
+
+
+def generate_rigify(scene):
     bpy.ops.object.armature_basic_human_metarig_add()
     meta = bpy.context.active_object
     bpy.ops.pose.rigify_generate()
@@ -154,7 +161,7 @@ def test_mixamo_rig_t_and_a_pose(extension, empty_scene, arm_down):
 
 
 @pytest.mark.blender
-def test_rigify_generated_rig_fk_controls(extension, empty_scene):
+def test_rigify_generated_rig_fk_controls(extension, empty_scene, rigify_enabled):
     rig = generate_rigify(empty_scene)
     preset, bmap = rr.detect_preset([b.name for b in rig.data.bones])
     assert preset == "rigify"
