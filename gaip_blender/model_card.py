@@ -50,6 +50,11 @@ def load_card(card_path):
     missing = [k for k in _REQUIRED_KEYS if k not in card]
     if missing:
         raise ModelError(f"model card {card_path} lacks {', '.join(missing)}. {_FIX}")
+    for kind in ("inputs", "outputs"):  # a CRC-less JSON file can hold anything (found by tamper tests)
+        spec = card[kind]
+        if not isinstance(spec, dict) or not all(
+                isinstance(v, dict) and isinstance(v.get("shape", []), list) for v in spec.values()):
+            raise ModelError(f"model card {card_path}: {kind!r} must map names to {{\"dtype\", \"shape\"}}. {_FIX}")
     if card["card_version"] != CARD_VERSION:
         raise ModelError(f"model card {card_path} has card_version {card['card_version']!r}; this version "
                          f"of GAIP Mocap reads card_version {CARD_VERSION}. Update the extension or the model.")
