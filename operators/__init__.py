@@ -2,8 +2,9 @@
 CLASSES, a tuple of bpy classes registered in order and unregistered in reverse."""
 from . import add_armature, bake, batch_bake
 from . import retarget_rig
+from . import live
 
-MODULES = (add_armature, bake, batch_bake, retarget_rig)
+MODULES = (add_armature, bake, batch_bake, retarget_rig, live)
 
 
 def classes():

@@ -2,8 +2,9 @@
 order, and may expose MENUS: (menu type name, draw function) pairs appended to Blender's menus."""
 from . import bake_panel, panel
 from . import preferences, retarget_panel
+from . import live_panel
 
-MODULES = (panel, bake_panel, retarget_panel, preferences)
+MODULES = (panel, bake_panel, retarget_panel, live_panel, preferences)
 
 
 def classes():

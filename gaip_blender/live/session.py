@@ -121,7 +121,8 @@ class LiveSession:
 
     @property
     def connected(self):
-        return any(r.connected for r in self.rig.readers)
+        """Some port is open (False once stopped: readers keep their last flag)."""
+        return self.rig._thread is not None and any(r.connected for r in self.rig.readers)
 
     # -- calibration -----------------------------------------------------------------------------
     @property

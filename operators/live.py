@@ -1,0 +1,489 @@
+"""Live capture operators: connect / disconnect, calibration wizard, record / stop, and the take list
+(rename, delete, re-bake, re-solve offline). Settings and takes live in `scene.gaip_live`.
+
+The capture itself runs in gaip_blender.live.LiveSession (threads, no bpy): it writes every frame to
+the take file while recording, whatever Blender's main thread does. These operators only start and
+stop it; operators.live_tick applies the live pose. At Stop the take's online poses become an Action
+named after the take (the timeline's online keys); "Re-solve offline" replaces that Action's keys with
+the offline bidirectional solve of the same file (operators.baking.bake_file, the bake path's own
+function), keeping the Action (and every user of it).
+"""
+import os
+import re
+from pathlib import Path
+
+import bpy
+
+from ..gaip_blender.errors import GaipError, InputError
+from ..gaip_blender.skeleton import IMU_NAMES
+from ..gaip_blender.takefile import EXTENSION
+from . import baking, live_runtime, live_tick
+
+PROTOCOL_ITEMS = (
+    ('GAIP', "GAIP hub (one port)", "One port carrying all six sensors in the GAIP line protocol"),
+    ('WITMOTION', "WitMotion (six ports)", "Six WitMotion WT901-family sensors, one port each"),
+)
+ALIGNMENT_ITEMS = (
+    ('model', "Axes along the body", "Held sensor: x to the performer's left, y up, z forward"),
+    ('flat', "Lying flat", "Held sensor lying face up: x to the performer's right, y forward"),
+)
+REBAKE_ITEMS = (
+    ('OFFLINE', "Offline", "Bidirectional solve of the whole take (best quality)"),
+    ('ONLINE', "Online", "Exactly the live protocol (20 past + 5 future frames)"),
+)
+DELETED_FOLDER = "deleted"
+
+
+def _is_armature(self, obj):
+    return obj.type == 'ARMATURE'
+
+
+class GAIP_PG_take(bpy.types.PropertyGroup):
+    name: bpy.props.StringProperty(name="Take")
+    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH')
+    frames: bpy.props.IntProperty(name="Frames")
+    action: bpy.props.StringProperty(name="Action")
+    mode: bpy.props.StringProperty(name="Keys", description="online (live) or offline (re-solved)")
+
+
+class GAIP_PG_live(bpy.types.PropertyGroup):
+    protocol: bpy.props.EnumProperty(name="Protocol", items=PROTOCOL_ITEMS, default='GAIP')
+    ports: bpy.props.StringProperty(
+        name="Ports", description="GAIP hub: one device path or URL (socket://host:port). WitMotion: six, "
+        "comma-separated, in sensor order: left forearm, right forearm, left lower leg, right lower leg, head, "
+        "pelvis")
+    model_path: bpy.props.StringProperty(name="Model", subtype='FILE_PATH',
+                                         description="ONNX model with its card (empty: the shipped model)")
+    target: bpy.props.PointerProperty(name="Armature", type=bpy.types.Object, poll=_is_armature,
+                                      description="Armature the live pose and the takes' keys go to")
+    takes_dir: bpy.props.StringProperty(name="Takes Folder", subtype='DIR_PATH',
+                                        description="Where takes are written (empty: gaip_takes beside the "
+                                        ".blend, or in Blender's user data folder for an unsaved file)")
+    take_name: bpy.props.StringProperty(name="Take Name", default="take")
+    countdown_s: bpy.props.FloatProperty(name="Countdown", default=3.0, min=0.0, max=30.0, unit='TIME_ABSOLUTE')
+    hold_s: bpy.props.FloatProperty(name="Hold", default=3.0, min=0.5, max=30.0, unit='TIME_ABSOLUTE')
+    transition_s: bpy.props.FloatProperty(name="Into T-Pose", default=3.0, min=0.0, max=30.0,
+                                          unit='TIME_ABSOLUTE')
+    tpose_s: bpy.props.FloatProperty(name="T-Pose", default=3.0, min=0.5, max=30.0, unit='TIME_ABSOLUTE')
+    hold_alignment: bpy.props.EnumProperty(name="Held Sensor", items=ALIGNMENT_ITEMS, default='model')
+    sim_take: bpy.props.StringProperty(name="Simulator Take", subtype='FILE_PATH',
+                                       description="IMU file the simulator streams (calibrated .gtake etc.)")
+    takes: bpy.props.CollectionProperty(type=GAIP_PG_take)
+    takes_index: bpy.props.IntProperty(name="Take", default=-1)
+
+
+# -- helpers ---------------------------------------------------------------------------------------
+def settings(context):
+    return context.scene.gaip_live
+
+
+def port_specs(s):
+    """PortSpec list from the settings; InputError naming what is wrong."""
+    from ..gaip_blender.devices.rig import PortSpec
+    paths = [p.strip() for p in re.split(r"[,;\n]", s.ports) if p.strip()]
+    if s.protocol == 'GAIP':
+        if len(paths) != 1:
+            raise InputError(f"a GAIP hub needs one port, got {len(paths)}", field="ports")
+        return [PortSpec(paths[0], "gaip")]
+    if len(paths) != len(IMU_NAMES):
+        raise InputError(f"WitMotion needs {len(IMU_NAMES)} ports in sensor order ({', '.join(IMU_NAMES)}), "
+                         f"got {len(paths)}", field="ports")
+    return [PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)]
+
+
+def takes_folder(s):
+    if s.takes_dir:
+        return Path(bpy.path.abspath(s.takes_dir))
+    if bpy.data.filepath:
+        return Path(bpy.path.abspath("//gaip_takes"))
+    return Path(bpy.utils.user_resource('DATAFILES', path="gaip_takes", create=True))
+
+
+def safe_name(name):
+    from ..gaip_blender.take_solve import take_name
+    cleaned = re.sub(r"[^\w\-. ]+", "_", name).strip(" .") or "take"
+    return take_name(cleaned + EXTENSION)
+
+
+def next_take_path(s):
+    """A file name no take file and no Action uses yet: <name>_001.gtake, _002, ..."""
+    folder = takes_folder(s)
+    base = safe_name(s.take_name)
+    for k in range(1, 10000):
+        name = f"{base}_{k:03d}"
+        if not (folder / (name + EXTENSION)).exists() and name not in bpy.data.actions:
+            return folder / (name + EXTENSION)
+    raise InputError("no free take name left", path=folder)
+
+
+def target_armature(context):
+    """The live target, else the settings' armature, else the active armature (or None)."""
+    obj = live_runtime.get().target_object() or settings(context).target
+    if obj is None and context.active_object is not None and context.active_object.type == 'ARMATURE':
+        obj = context.active_object
+    return obj
+
+
+def _session_or_report(op):
+    sess = live_runtime.get().session
+    if sess is None:
+        op.report({'ERROR'}, "not connected: press Connect first")
+    return sess
+
+
+def finish_recording(context, rec):
+    """A stopped Recording -> take list entry, and its online poses as the take's Action."""
+    from ..gaip_blender.take_solve import SolvedTake, take_name
+    from ..gaip_blender.takefile import read_take
+    s = settings(context)
+    item = s.takes.add()
+    item.name = take_name(rec.path)
+    item.filepath = str(rec.path)
+    item.frames = rec.frames
+    item.mode = ""
+    s.takes_index = len(s.takes) - 1
+    obj = target_armature(context)
+    if rec.poses is None or obj is None or not rec.frames:
+        return item, None
+    take = read_take(rec.path)
+    n = min(len(take), len(rec.poses))
+    sess_fps = take.fps
+    solved = SolvedTake(path=str(rec.path), name=item.name, fps=sess_fps, pose=rec.poses[:n],
+                        filled=~take.valid[:n], mode="online", source_fps=sess_fps,
+                        notes=[f"{rec.missing_poses} poses held"] if rec.missing_poses else [])
+    action = baking.write_take_action(obj, solved)
+    action["gaip_live"] = True
+    item.action = action.name
+    item.mode = "online"
+    baking.set_scene_timing(context.scene, sess_fps, baking.FRAME_START + n - 1)
+    return item, action
+
+
+def _take_item(op, context):
+    s = settings(context)
+    i = op.index if op.index >= 0 else s.takes_index
+    if not 0 <= i < len(s.takes):
+        op.report({'ERROR'}, "no take selected")
+        return None, None
+    return i, s.takes[i]
+
+
+# -- connection ------------------------------------------------------------------------------------
+class GAIP_OT_live_connect(bpy.types.Operator):
+    """Open the sensor ports and start live preview (and the engine, if a model is available)"""
+    bl_idname = "gaip.live_connect"
+    bl_label = "Connect"
+
+    def execute(self, context):
+        from ..gaip_blender.live.session import LiveSession
+        rt = live_runtime.get()
+        if rt.session is not None:
+            self.report({'WARNING'}, "already connected")
+            return {'CANCELLED'}
+        s = settings(context)
+        try:
+            specs = port_specs(s)
+        except GaipError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        engine = None
+        try:
+            engine = baking.get_engine(bpy.path.abspath(s.model_path) if s.model_path else None)
+        except GaipError as exc:
+            self.report({'WARNING'}, f"live preview is off (recording still works): {exc}")
+        sess = LiveSession(specs, engine=engine).start()
+        rt.reset()
+        rt.session = sess
+        obj = target_armature(context)
+        rt.target = obj.name if obj is not None else ""
+        live_tick.start_timer()
+        self.report({'INFO'}, f"connecting to {', '.join(p.path for p in specs)}"
+                              + ("" if rt.target else "; no armature: choose one to see the live pose"))
+        return {'FINISHED'}
+
+
+class GAIP_OT_live_disconnect(bpy.types.Operator):
+    """Close the ports (a take being recorded is finished and kept first)"""
+    bl_idname = "gaip.live_disconnect"
+    bl_label = "Disconnect"
+
+    def execute(self, context):
+        rt = live_runtime.get()
+        sess = rt.session
+        if sess is None:
+            return {'CANCELLED'}
+        rec = sess.stop()
+        if rec is not None:
+            finish_recording(context, rec)
+        if rt.simulator is not None:
+            rt.simulator.close()
+        live_tick.stop_timer()
+        rt.reset()
+        return {'FINISHED'}
+
+
+class GAIP_OT_live_simulator(bpy.types.Operator):
+    """Stream a take through simulated sensors over pseudo-terminals (try live capture without hardware)"""
+    bl_idname = "gaip.live_simulator"
+    bl_label = "Start Simulator"
+
+    def execute(self, context):
+        from ..gaip_blender.commands.simulate import load_motion
+        from ..gaip_blender.devices.simulator import Simulator
+        rt = live_runtime.get()
+        s = settings(context)
+        if rt.simulator is not None:
+            rt.simulator.close()
+            rt.simulator = None
+        if not s.sim_take:
+            self.report({'ERROR'}, "choose a take for the simulator to stream")
+            return {'CANCELLED'}
+        try:
+            ori, acc, valid, fps = load_motion(bpy.path.abspath(s.sim_take))
+            sim = Simulator(ori, acc, fps, protocol="gaip" if s.protocol == 'GAIP' else "witmotion",
+                            hold_s=s.countdown_s + s.hold_s + 0.5 * s.transition_s,
+                            tpose_s=0.5 * s.transition_s + s.tpose_s + 1.0, loop=True, valid=valid)
+            sim.start()
+        except (GaipError, OSError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        rt.simulator = sim
+        s.ports = ", ".join(sim.paths)
+        self.report({'INFO'}, f"simulator streaming on {s.ports}: connect, then calibrate right away")
+        return {'FINISHED'}
+
+
+# -- calibration -----------------------------------------------------------------------------------
+class GAIP_OT_live_calibrate(bpy.types.Operator):
+    """Two-step calibration with a countdown: hold the pelvis sensor still in a known alignment, then a T-pose"""
+    bl_idname = "gaip.live_calibrate"
+    bl_label = "Calibrate"
+
+    def execute(self, context):
+        sess = _session_or_report(self)
+        if sess is None:
+            return {'CANCELLED'}
+        s = settings(context)
+        st = sess.begin_calibration(s.countdown_s, s.hold_s, s.transition_s, s.tpose_s,
+                                    hold_alignment=s.hold_alignment)
+        live_runtime.get().message = st["instruction"]
+        return {'FINISHED'}
+
+
+class GAIP_OT_live_calibrate_cancel(bpy.types.Operator):
+    """Stop the calibration countdown (the previous calibration stays in force)"""
+    bl_idname = "gaip.live_calibrate_cancel"
+    bl_label = "Cancel Calibration"
+
+    def execute(self, context):
+        sess = _session_or_report(self)
+        if sess is None:
+            return {'CANCELLED'}
+        sess.cancel_calibration()
+        return {'FINISHED'}
+
+
+# -- recording -------------------------------------------------------------------------------------
+class GAIP_OT_live_record(bpy.types.Operator):
+    """Record the raw sensor stream (with calibration) to a new take file"""
+    bl_idname = "gaip.live_record"
+    bl_label = "Record"
+
+    def execute(self, context):
+        sess = _session_or_report(self)
+        if sess is None:
+            return {'CANCELLED'}
+        s = settings(context)
+        try:
+            path = sess.record(next_take_path(s))
+        except GaipError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        if sess.calibration is None:
+            self.report({'WARNING'}, f"recording {path.name} uncalibrated: calibrate before it can be solved")
+        else:
+            self.report({'INFO'}, f"recording {path}")
+        return {'FINISHED'}
+
+
+class GAIP_OT_live_stop(bpy.types.Operator):
+    """Stop recording: the take is closed, listed, and its online poses keyed on the timeline"""
+    bl_idname = "gaip.live_stop"
+    bl_label = "Stop"
+
+    def execute(self, context):
+        sess = _session_or_report(self)
+        if sess is None or not sess.recording:
+            if sess is not None:
+                self.report({'WARNING'}, "not recording")
+            return {'CANCELLED'}
+        rec = sess.stop_recording()
+        try:
+            item, action = finish_recording(context, rec)
+        except GaipError as exc:
+            self.report({'ERROR'}, f"take kept in {rec.path}, but keying failed: {exc}")
+            return {'CANCELLED'}
+        if rec.error:
+            self.report({'ERROR'}, rec.error)
+        msg = f"take {item.name}: {rec.frames} frames in {rec.path}"
+        self.report({'INFO'}, msg + (f", online keys in Action {action.name!r}" if action is not None else
+                                     " (no online keys: no model or no armature)"))
+        return {'FINISHED'}
+
+
+# -- takes -----------------------------------------------------------------------------------------
+class TakeIndex:
+    index: bpy.props.IntProperty(name="Take", default=-1, description="Take list index (-1: the selected one)")
+
+
+class GAIP_OT_take_rename(TakeIndex, bpy.types.Operator):
+    """Rename a take: its file and its Action"""
+    bl_idname = "gaip.take_rename"
+    bl_label = "Rename Take"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    name: bpy.props.StringProperty(name="New Name")
+
+    def invoke(self, context, event):
+        i, item = _take_item(self, context)
+        if item is None:
+            return {'CANCELLED'}
+        self.name = item.name
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        i, item = _take_item(self, context)
+        if item is None:
+            return {'CANCELLED'}
+        new = safe_name(self.name)
+        old_path = Path(item.filepath)
+        new_path = old_path.with_name(new + EXTENSION)
+        if new == item.name:
+            return {'CANCELLED'}
+        if new_path.exists() or (new in bpy.data.actions and new != item.action):
+            self.report({'ERROR'}, f"a take or Action called {new!r} already exists")
+            return {'CANCELLED'}
+        if old_path.exists():
+            os.rename(old_path, new_path)
+        action = bpy.data.actions.get(item.action) if item.action else None
+        if action is not None:
+            action.name = new
+            item.action = action.name
+        item.name, item.filepath = new, str(new_path)
+        return {'FINISHED'}
+
+
+class GAIP_OT_take_delete(TakeIndex, bpy.types.Operator):
+    """Remove a take from the list and its Action; the file is moved to the takes' "deleted" folder"""
+    bl_idname = "gaip.take_delete"
+    bl_label = "Delete Take"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_confirm(self, event)
+
+    def execute(self, context):
+        i, item = _take_item(self, context)
+        if item is None:
+            return {'CANCELLED'}
+        path = Path(item.filepath)
+        if path.exists():
+            bin_dir = path.parent / DELETED_FOLDER
+            bin_dir.mkdir(exist_ok=True)
+            dest, k = bin_dir / path.name, 1
+            while dest.exists():
+                dest, k = bin_dir / f"{path.stem}.{k}{path.suffix}", k + 1
+            os.replace(path, dest)
+        action = bpy.data.actions.get(item.action) if item.action else None
+        if action is not None:
+            bpy.data.actions.remove(action)
+        s = settings(context)
+        s.takes.remove(i)
+        s.takes_index = min(s.takes_index, len(s.takes) - 1)
+        return {'FINISHED'}
+
+
+def rebake(op, context, mode):
+    """Solve a listed take again (offline or online) and replace its Action's keys."""
+    i, item = _take_item(op, context)
+    if item is None:
+        return {'CANCELLED'}
+    obj = target_armature(context)
+    if obj is None:
+        action = bpy.data.actions.get(item.action) if item.action else None
+        users = [o for o in bpy.data.objects if o.type == 'ARMATURE' and o.animation_data
+                 and o.animation_data.action == action] if action is not None else []
+        obj = users[0] if users else None
+    if obj is None:
+        op.report({'ERROR'}, "choose an armature (Live > Armature) to key the take onto")
+        return {'CANCELLED'}
+    s = settings(context)
+    try:
+        engine = baking.get_engine(bpy.path.abspath(s.model_path) if s.model_path else None)
+    except GaipError as exc:
+        op.report({'ERROR'}, str(exc))
+        return {'CANCELLED'}
+    res = baking.bake_file(context.scene, item.filepath, engine, mode.lower(), obj, item.action or item.name)
+    if res.error:
+        op.report({'ERROR'}, res.error)
+        return {'CANCELLED'}
+    item.action, item.mode, item.frames = res.action, mode.lower(), res.frames
+    baking.set_scene_timing(context.scene, res.fps, baking.FRAME_START + res.frames - 1)
+    op.report({'INFO'}, f"{item.name}: {res.frames} frames solved {mode.lower()} into Action {res.action!r}")
+    return {'FINISHED'}
+
+
+class GAIP_OT_take_rebake(TakeIndex, bpy.types.Operator):
+    """Solve the take's file again and replace its Action's keys"""
+    bl_idname = "gaip.take_rebake"
+    bl_label = "Re-bake Take"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    mode: bpy.props.EnumProperty(name="Mode", items=REBAKE_ITEMS, default='ONLINE')
+
+    def execute(self, context):
+        return rebake(self, context, self.mode)
+
+
+class GAIP_OT_take_resolve_offline(TakeIndex, bpy.types.Operator):
+    """Replace the take's online keys with the offline bidirectional solve of its recorded frames"""
+    bl_idname = "gaip.take_resolve_offline"
+    bl_label = "Re-solve Offline"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        return rebake(self, context, 'OFFLINE')
+
+
+class GAIP_OT_takes_refresh(bpy.types.Operator):
+    """List take files of the takes folder that are not listed yet (e.g. after a crash)"""
+    bl_idname = "gaip.takes_refresh"
+    bl_label = "Find Takes"
+
+    def execute(self, context):
+        from ..gaip_blender.takefile import read_take
+        s = settings(context)
+        folder = takes_folder(s)
+        known = {Path(t.filepath).resolve() for t in s.takes}
+        added = 0
+        for path in sorted(folder.glob("*" + EXTENSION)):
+            if path.resolve() in known:
+                continue
+            try:
+                n = len(read_take(path))
+            except GaipError as exc:
+                self.report({'WARNING'}, str(exc))
+                continue
+            item = s.takes.add()
+            item.name, item.filepath, item.frames = path.stem, str(path), n
+            item.action = path.stem if path.stem in bpy.data.actions else ""
+            added += 1
+        self.report({'INFO'}, f"{added} take(s) added from {folder}")
+        return {'FINISHED'}
+
+
+CLASSES = (GAIP_PG_take, GAIP_PG_live, GAIP_OT_live_connect, GAIP_OT_live_disconnect, GAIP_OT_live_simulator,
+           GAIP_OT_live_calibrate, GAIP_OT_live_calibrate_cancel, GAIP_OT_live_record, GAIP_OT_live_stop,
+           GAIP_OT_take_rename, GAIP_OT_take_delete, GAIP_OT_take_rebake, GAIP_OT_take_resolve_offline,
+           GAIP_OT_takes_refresh)
+PROPERTIES = (("Scene", "gaip_live", lambda: bpy.props.PointerProperty(type=GAIP_PG_live)),)
