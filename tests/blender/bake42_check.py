@@ -49,4 +49,7 @@ def main(model, take):
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], sys.argv[2]))
+    import os
+    code = main(sys.argv[1], sys.argv[2])
+    sys.stdout.flush()
+    os._exit(code)  # bpy 4.2 may crash in its interpreter-exit teardown (see test_blender_42.py)

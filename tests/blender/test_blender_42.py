@@ -31,7 +31,8 @@ def test_the_venv_really_has_bpy_4_2():
 
 
 # bpy 4.2 as a Python module segfaults at interpreter exit once the rigify add-on has been enabled
-# (rigify enabled + a metarig is enough; bpy 5.0 does not), after every test has passed. The runner
+# (rigify enabled + a metarig is enough; bpy 5.0 does not), and now and then after a bake too,
+# after every test has passed. The runner
 # therefore leaves with os._exit(pytest's own exit code) instead of going through that teardown.
 RUN_PYTEST = "import os, sys, pytest; rc = pytest.main(sys.argv[1:]); sys.stdout.flush(); os._exit(int(rc))"
 
