@@ -66,11 +66,18 @@ def identity_calibration(n_sensors):
             "R_BS": [np.eye(3).tolist()] * n_sensors, "acc_offset": [[0.0, 0.0, 0.0]] * n_sensors}
 
 
+class TakeWriteError(InputError):
+    """Writing a take failed (disk full, read-only or vanished folder, I/O error). The writer has
+    stopped: every frame appended before the failure is intact in the file (a partial record is cut
+    off), further appends raise this error again, close() releases the file."""
+
+
 class TakeWriter:
     """Append frames to a new take file. One thread appends; update_calibration may come from another.
 
     TakeWriter(path, fps, sensor_labels, calibration=None, metadata=None, ground_truth=False,
     fsync_interval=0.5, overwrite=False). Refuses to replace an existing file unless overwrite=True.
+    A write that fails raises TakeWriteError (an InputError) and stops the writer cleanly.
     """
 
     def __init__(self, path, fps, sensor_labels, calibration=None, metadata=None, ground_truth=False,
@@ -110,10 +117,19 @@ class TakeWriter:
             raise InputError("take file already exists; not overwriting it", path=self.path) from None
         except OSError as exc:
             raise InputError(f"cannot create take file: {exc.strerror}", path=self.path) from None
+        self._size = 0
+        try:
+            self._write(MAGIC + np.array([VERSION, len(head)], "<u4").tobytes() + head
+                        + np.array([zlib.crc32(head)], "<u4").tobytes())
+            _fsync(self)
+        except TakeWriteError as exc:  # nothing recorded yet: leave no empty take behind
+            os.close(self._fd)
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+            raise TakeWriteError(f"cannot start the take: {exc.reason}", path=self.path) from None
         self._start(0, 0, fsync_interval)
-        self._write(MAGIC + np.array([VERSION, len(head)], "<u4").tobytes() + head
-                    + np.array([zlib.crc32(head)], "<u4").tobytes())
-        os.fsync(self._fd)
 
     @classmethod
     def reopen(cls, path, fsync_interval=0.5):
@@ -141,10 +157,14 @@ class TakeWriter:
             os.lseek(self._fd, size, os.SEEK_SET)
         except OSError as exc:
             raise InputError(f"cannot reopen take file: {exc.strerror}", path=path) from None
+        self._size = size
+        self._failed = None
         self._start(records, len(take), fsync_interval)
         return self
 
     def _start(self, seq, frames, fsync_interval):
+        self._failed = None
+        self._sync_error = None
         self._lock = threading.Lock()
         self._seq = seq
         self.frames = frames
@@ -159,11 +179,32 @@ class TakeWriter:
 
     # -- internals
     def _write(self, data):
+        if getattr(self, "_failed", None) is not None:
+            raise self._failed
+        if getattr(self, "_sync_error", None) is not None:
+            self._fail(self._sync_error, 0)
         view = memoryview(data)
-        while view:
-            n = os.write(self._fd, view)
-            view = view[n:]
+        done = 0
+        try:
+            while done < len(view):
+                done += os.write(self._fd, view[done:])
+        except OSError as exc:
+            self._fail(exc, done)
+        self._size += len(view)
         self._dirty = True
+
+    def _fail(self, exc, partial):
+        """Stop the writer after a failed write; cut off a partially written record."""
+        if partial:
+            try:
+                os.ftruncate(self._fd, self._size)
+            except OSError:
+                pass  # the reader drops a partial tail anyway
+        reason = f"{exc.strerror or exc} (errno {exc.errno})" if isinstance(exc, OSError) else str(exc)
+        self._failed = TakeWriteError(f"cannot write the take file: {reason}; recording stopped, the "
+                                      f"{getattr(self, 'frames', 0)} frames before it are intact", path=self.path)
+        self._failed.reason = reason
+        raise self._failed from None
 
     def _sync_loop(self, interval):
         while not self._stop.wait(interval):
@@ -171,8 +212,8 @@ class TakeWriter:
                 self._dirty = False
                 try:
                     os.fsync(self._fd)
-                except OSError:
-                    pass  # reported by the next write or close
+                except OSError as exc:
+                    self._sync_error = exc  # reported by the next write or close
 
     def _seal(self, rec):
         """Fill seq and CRC of a structured record array in place; returns its bytes."""
@@ -218,8 +259,9 @@ class TakeWriter:
         with self._lock:
             self._check_open()
             for i in range(0, T, chunk):
-                self._write(self._seal(rec[i:i + chunk]))
-            self.frames += T
+                part = rec[i:i + chunk]
+                self._write(self._seal(part))
+                self.frames += len(part)
 
     def _append_json(self, kind, obj):
         payload = _dumps(obj)
@@ -245,31 +287,53 @@ class TakeWriter:
         """Merged over the header's metadata when read."""
         self._append_json("metadata", dict(metadata))
 
+    @property
+    def failed(self):
+        """The TakeWriteError that stopped this writer, or None."""
+        return self._failed
+
     def flush(self):
         with self._lock:
-            if not self._closed:
-                os.fsync(self._fd)
+            if not self._closed and self._failed is None:
+                _fsync(self)
                 self._dirty = False
 
     def close(self):
+        """Write the end record and release the file. After an earlier write failure it only releases
+        the file (the take stays readable, marked incomplete); a failure here raises TakeWriteError."""
+        error = None
         with self._lock:
             if self._closed:
                 return
-            end = np.zeros(1, self._dtype)
-            end.view(np.uint8)[:12] = np.frombuffer(np.array([TAG_END, 0, self.frames], "<u4").tobytes(), np.uint8)
-            self._write(self._seal(end))
             self._closed = True
+            if self._failed is None:
+                end = np.zeros(1, self._dtype)
+                end.view(np.uint8)[:12] = np.frombuffer(np.array([TAG_END, 0, self.frames], "<u4").tobytes(),
+                                                        np.uint8)
+                try:
+                    self._write(self._seal(end))
+                    _fsync(self)
+                except TakeWriteError as exc:
+                    error = exc
         self._stop.set()
         if self._syncer is not None:
             self._syncer.join()
-        os.fsync(self._fd)
         os.close(self._fd)
+        if error is not None:
+            raise error
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _fsync(writer):
+    try:
+        os.fsync(writer._fd)
+    except OSError as exc:
+        writer._fail(exc, 0)
 
 
 @dataclass
