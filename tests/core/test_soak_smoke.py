@@ -1,0 +1,16 @@
+"""The soak command's machinery on a 12-session-second run at speed 4 (~3 s): the ledger adds up,
+every emitted frame is recorded, the take reads back intact. The real figures come from
+`python -m gaip_blender soak` (docs/reliability.md)."""
+from gaip_blender.commands.soak import report, soak
+
+
+def test_short_soak_ledger_adds_up():
+    r = soak(minutes=0.2, speed=4, progress=lambda line: None)
+    s, f = r["samples"], r["frames"]
+    assert s["on_wire"] > 0.9 * 12 * 60 * 6 * 0.9
+    assert s["lost"] == sum(s["explained"].values()) + s["unexplained"]
+    assert s["unexplained"] <= 0.01 * s["on_wire"]
+    assert f["emitted"] == f["recorded"] == f["in_take_file"] and f["callback_errors"] == 0
+    assert f["take_damaged_records"] == 0 and f["take_complete"]
+    assert f["valid_samples_in_take"] == f["fresh_samples"]
+    assert any("UNEXPLAINED" in line for line in report(r))
