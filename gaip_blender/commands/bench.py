@@ -4,7 +4,8 @@
 
 Prints each figure next to its baseline with the ratio (single-threaded engine and PyTorch):
   1. offline: engine frames/s (chunked, batched) vs the same weights in PyTorch run the paper's way
-     (the whole sequence through the bidirectional network at once);
+     (the whole sequence through the bidirectional network at once); for context (printed, not in
+     the JSON) also PyTorch at the paper's width (models/configs/paper.json, hidden 256, untrained);
   2. online: per-frame latency p50/p99 of engine.stream().push vs PyTorch evaluating the 26-frame
      window for every frame;
   3. keys/s of operators.keyframing.write_pose_action vs pose_bone.keyframe_insert (the baseline is
@@ -137,6 +138,21 @@ def bench_offline(engine, graph, frames, reps):
     return frames / t_engine, frames / t_torch
 
 
+def paper_width_fps(frames):
+    """Context only (not in the JSON): PyTorch offline frames/s of the paper's width
+    (models/configs/paper.json, hidden 256, untrained), the design FACTS §9 measured."""
+    import torch
+    from models.graph import InferenceGraph
+    from models.regressor import build_model
+    cfg = json.loads((ROOT / "models" / "configs" / "paper.json").read_text())["model"]
+    graph = InferenceGraph(build_model(cfg)).eval()
+    ori, acc = motion_frames(frames)
+    o, a = torch.from_numpy(ori[None]), torch.from_numpy(acc[None])
+    with torch.no_grad():
+        graph(o[:, :200], a[:, :200])
+        return frames / best_of(lambda: graph(o, a), 1), cfg.get("hidden")
+
+
 def bench_online(engine, graph, frames, ref_frames):
     import torch
     from .. import online_protocol as op
@@ -225,6 +241,7 @@ def run(args):
         log(f"weights: {note}")
         log(f"engine: onnxruntime 1 thread, chunk {engine.chunk} + context {engine.context}, batch {engine.batch}")
         off, off_ref = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 3)
+        paper = None if quick else paper_width_fps(3600)
         p50, p99, ref50, ref99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
@@ -234,6 +251,8 @@ def run(args):
            "bake_10min_s": bake_s if not quick else bake_s * 36000 / bake_frames}
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
+    if paper is not None:
+        print(line(f"   (context) vs paper width h{paper[1]}", off, "", paper[0], "PyTorch"))
     print(line("2. online p50, ms/frame", p50, "", ref50, "PyTorch", higher_is_better=False))
     print(line("   online p99, ms/frame", p99, "", ref99, "PyTorch", higher_is_better=False,
                target=f"<= {TARGETS['online_p99_ms']:g} ms"))
