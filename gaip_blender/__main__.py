@@ -19,6 +19,7 @@ COMMANDS = {
     "bake": ("bake", "bake IMU files to Actions in a .blend (runs bpy)"),
     "bench": ("bench", "benchmark the engine and keyframing against their baselines"),
     "simulate": ("simulate", "stream a take over pseudo-terminals in a device protocol"),
+    "live-bench": ("live_bench", "latency (arrival -> pose applied) and CPU share of live capture (runs bpy)"),
     "soak": ("soak", "long simulated live session; prints loss, memory and CPU figures"),
     "fuzz": ("fuzz", "long fuzzing run of every parser and decoder"),
 }

@@ -174,6 +174,17 @@ class GAIP_OT_live_connect(bpy.types.Operator):
     bl_idname = "gaip.live_connect"
     bl_label = "Connect"
 
+    @classmethod
+    def unregister(cls):
+        """The add-on is disabled: close ports and threads (a take being recorded is closed, kept)."""
+        rt = live_runtime.get()
+        if rt.session is not None:
+            rt.session.stop()
+        if rt.simulator is not None:
+            rt.simulator.close()
+        live_tick.stop_timer()
+        rt.reset()
+
     def execute(self, context):
         from ..gaip_blender.live.session import LiveSession
         rt = live_runtime.get()

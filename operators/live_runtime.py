@@ -7,7 +7,24 @@ runs on the main thread.
 import bpy
 import numpy as np
 
+from ..gaip_blender import blender_space
 from .armature import ArmatureMap
+
+
+class BoneConverter:
+    """SMPL pose (24,3,3) -> rotation_quaternion of the SMPL bones (24,4), numpy only: safe to run in
+    the session's engine thread. `index` places them in obj.pose.bones order."""
+
+    def __init__(self, obj, amap):
+        self.key = (obj.name, obj.data.name)
+        self.rest_rots, self.frame, self.ancestors = amap.rest_rots, amap.frame, amap.ancestors
+        order = {pb.name: i for i, pb in enumerate(obj.pose.bones)}
+        self.index = np.array([order[n] for n in amap.names])
+        self.n_bones = len(order)
+
+    def __call__(self, pose):
+        return blender_space.pose_bone_quaternions(np.asarray(pose, dtype=np.float64)[None], self.rest_rots,
+                                                   self.frame, self.ancestors)[0]
 
 
 class Runtime:
@@ -20,6 +37,8 @@ class Runtime:
         self.simulator = None        # an in-process Simulator started from the panel, if any
         self._amap = None
         self._amap_key = None
+        self.converter = None        # BoneConverter of the current target
+        self._conv_map = None
         self._last_redraw = 0.0
 
     def reset(self):
@@ -38,16 +57,34 @@ class Runtime:
             self._amap_key = key
         return self._amap
 
-    def apply_pose(self, obj, pose):
-        """Set obj's pose bones to one SMPL pose (24,3,3) through the cached map."""
+    def bone_converter(self, obj):
+        """The BoneConverter for obj (rebuilt when the armature changes); also handed to the session
+        so the engine thread converts each pose before the tick needs it."""
         amap = self.armature_map(obj)
-        quats, _ = amap.convert(np.asarray(pose, dtype=np.float64)[None])
+        if self.converter is None or self.converter.key != (obj.name, obj.data.name) or self._conv_map is not amap:
+            self.converter = BoneConverter(obj, amap)
+            self._conv_map = amap
+            for name in amap.names:
+                obj.pose.bones[name].rotation_mode = 'QUATERNION'
+            if self.session is not None:
+                self.session.pose_converter = self.converter
+        return self.converter
+
+    def apply_pose(self, obj, pose, converted=None):
+        """Set obj's pose bones to one SMPL pose (24,3,3); `converted` = LivePose.converted, used when
+        it was made by the current converter (no conversion on the main thread then)."""
+        conv = self.bone_converter(obj)
+        quats = converted[1] if converted is not None and converted[0] is conv else conv(pose)
         bones = obj.pose.bones
-        for name, q in quats.items():
-            pb = bones[name]
-            if pb.rotation_mode != 'QUATERNION':
-                pb.rotation_mode = 'QUATERNION'
-            pb.rotation_quaternion = q[0]
+        if len(bones) != conv.n_bones:
+            self.converter = None
+            conv = self.bone_converter(obj)
+            quats = conv(pose)
+        buf = np.empty((conv.n_bones, 4), np.float32)
+        bones.foreach_get("rotation_quaternion", buf.reshape(-1))
+        buf[conv.index] = quats
+        bones.foreach_set("rotation_quaternion", buf.reshape(-1))
+        obj.update_tag()
 
 
 RUNTIME = Runtime()

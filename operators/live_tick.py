@@ -39,7 +39,7 @@ def tick(context=None):
         obj = rt.target_object()
         if obj is not None:
             try:
-                rt.apply_pose(obj, lp.pose)
+                rt.apply_pose(obj, lp.pose, lp.converted)
             except Exception as exc:   # a renamed bone or a deleted armature must not kill the timer
                 rt.message = f"cannot pose {obj.name!r}: {exc}"
                 rt.target = ""

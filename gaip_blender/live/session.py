@@ -41,6 +41,7 @@ class LivePose:
     t_arrival: float      # arrival of the sample that completed frame `frame + 5` (which released it)
     t_ready: float        # when the engine returned it (host clock)
     recording: bool       # the frame lies inside the take being recorded
+    converted: tuple = None   # (converter, converter(pose)) when LiveSession.pose_converter was set
 
 
 @dataclass
@@ -59,10 +60,11 @@ class Recording:
 
 class LiveSession:
     def __init__(self, ports, engine=None, sensor_labels=IMU_NAMES, fps=60.0, calibration=None,
-                 keep_s=10.0, clock=time.perf_counter, **rig_kwargs):
+                 keep_s=10.0, clock=time.perf_counter, engine_thread=True, **rig_kwargs):
         self.sensor_labels = tuple(sensor_labels)
         self.fps = float(fps)
         self.engine = engine
+        self.engine_in_own_thread = bool(engine_thread)
         self.clock = clock
         self.ports = list(ports)
         self.rig = Rig(self.ports, self.sensor_labels, fps=self.fps, keep_s=keep_s, on_frame=self._on_frame,
@@ -81,12 +83,16 @@ class LiveSession:
         self._stream = None
         self._stream_cal = None
         self._stream_first = 0
+        # optional callable(pose (24,3,3)) -> anything, run in the engine thread (e.g. the Blender
+        # layer's bone quaternions, so the main thread only copies numbers into the armature)
+        self.pose_converter = None
         self.engine_restarts = 0
         self.engine_errors = 0
         self.engine_last_error = ""
         self.frames_seen = 0
         self.applied_latency = collections.deque(maxlen=3600)   # seconds, from note_applied
         self.ready_latency = collections.deque(maxlen=3600)     # seconds, arrival -> pose returned
+        self.publish_latency = collections.deque(maxlen=3600)   # seconds, arrival -> rig frame published
         self.engine_seconds = collections.deque(maxlen=3600)    # seconds per push (calibrate + model)
         if calibration is not None:
             self.set_calibration(calibration)
@@ -94,7 +100,7 @@ class LiveSession:
     # -- connection ------------------------------------------------------------------------------
     def start(self):
         self._stop.clear()
-        if self.engine is not None:
+        if self.engine is not None and self.engine_in_own_thread:
             self._engine_thread = threading.Thread(target=self._engine_loop, name="gaip-live-engine", daemon=True)
             self._engine_thread.start()
         self.rig.start()
@@ -251,6 +257,9 @@ class LiveSession:
     # -- the assembler thread --------------------------------------------------------------------
     def _on_frame(self, frame):
         self.frames_seen += 1
+        arrival = frame.newest_arrival()
+        if arrival == arrival:   # not NaN
+            self.publish_latency.append(frame.t_emit - arrival)
         with self._lock:
             if self._wizard is not None and self._wizard.active:
                 self._wizard.add_frame(frame)
@@ -265,9 +274,14 @@ class LiveSession:
                     rec["last"] = frame.index
                 except (GaipError, OSError) as exc:   # disk full etc.: keep what is written, say so
                     rec["error"] = f"{rec['path']}: recording stopped at frame {rec['frames']}: {exc}"
-        if self.engine is not None:
-            self._queue.append((frame, cal, rec if writer is not None else None))
-            self._wake.set()
+        if self.engine is None:
+            return
+        item = (frame, cal, rec if writer is not None else None)
+        if not self.engine_in_own_thread:
+            self._push_guarded(item)
+            return
+        self._queue.append(item)
+        self._wake.set()
 
     # -- the engine thread -----------------------------------------------------------------------
     def _engine_loop(self):
@@ -281,13 +295,15 @@ class LiveSession:
                 self._stream = None
                 self.engine_restarts += 1
             while q:
-                frame, cal, rec = q.popleft()
-                try:
-                    self._push(frame, cal, rec)
-                except Exception as exc:      # a bad frame or model error must not end live preview
-                    self.engine_errors += 1
-                    self.engine_last_error = f"{type(exc).__name__}: {exc}"
-                    self._stream = None
+                self._push_guarded(q.popleft())
+
+    def _push_guarded(self, item):
+        try:
+            self._push(*item)
+        except Exception as exc:      # a bad frame or model error must not end live preview
+            self.engine_errors += 1
+            self.engine_last_error = f"{type(exc).__name__}: {exc}"
+            self._stream = None
 
     def _push(self, frame, cal, rec):
         if cal is None:
@@ -300,22 +316,28 @@ class LiveSession:
         ori, acc = cal.apply(frame.quat, frame.acc)
         stream = self._stream
         pose = stream.push(ori.astype(np.float32), acc.astype(np.float32), frame.valid)
-        t_ready = self.clock()
-        self.engine_seconds.append(time.perf_counter() - t0)
         if pose is None:
+            self.engine_seconds.append(time.perf_counter() - t0)
             return
         idx = self._stream_first + stream.last_frame
         joints = None if stream.last_joints is None else stream.last_joints.copy()
         pose = pose.copy()
-        in_take = False
+        conv, converted = self.pose_converter, None
+        if conv is not None:
+            try:
+                converted = (conv, conv(pose))
+            except Exception:            # the main thread converts itself then
+                converted = None
         # the pose may belong to a take that was just stopped (its look-ahead poses come later)
-        cur = self._rec
-        for r in (rec, cur):
+        in_take = False
+        for r in (rec, self._rec):
             if r is not None and r["first"] >= 0 and idx >= r["first"] and (r["end"] is None or idx <= r["end"]):
                 r["poses"][idx] = pose
                 in_take = True
+        t_ready = self.clock()
         arrival = frame.newest_arrival()
-        self._latest_pose = LivePose(idx, pose, joints, arrival, t_ready, in_take)
+        self._latest_pose = LivePose(idx, pose, joints, arrival, t_ready, in_take, converted)
+        self.engine_seconds.append(time.perf_counter() - t0)
         if np.isfinite(arrival):
             self.ready_latency.append(t_ready - arrival)
 
