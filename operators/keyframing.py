@@ -137,7 +137,7 @@ def write_pose_action(obj, action_name, bone_quats, frames, root_locations=None,
         if loc is not None:
             for i in range(3):
                 writer.curve(LOC_PATH.format(root_bone), i, root_bone, frames, loc[:, i], interpolation)
-    except Exception:
+    except BaseException:  # a cancel (KeyboardInterrupt) too: never leave the half-written Action behind
         bpy.data.actions.remove(action)
         raise
     if old is not None:
