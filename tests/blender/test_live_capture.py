@@ -50,6 +50,28 @@ def tick_until(cond, timeout):
     return cond()
 
 
+class FakeLayout:
+    """Accepts every layout call (Blender gives panels no layout headless); records label texts."""
+
+    def __init__(self, texts):
+        self.texts = texts
+
+    def label(self, text="", **kw):
+        self.texts.append(text)
+
+    def __getattr__(self, name):
+        return lambda *a, **kw: FakeLayout(self.texts)
+
+
+def draw_panels(context):
+    """Run the Live Capture and Takes panels' draw code; returns the label texts."""
+    texts = []
+    for cls in (ext.ui.live_panel.GAIP_PT_live, ext.ui.live_panel.GAIP_PT_takes):
+        panel = type("P", (), {"layout": FakeLayout(texts)})()
+        cls.draw(panel, context)
+    return texts
+
+
 def keyed_quats(obj, action, amap, frames):
     got = ext.operators.keyframing.action_bone_quats(action, amap.names, [1 + f for f in frames], obj)
     return np.stack([got[n] for n in amap.names], axis=1)      # (F,24,4)
@@ -86,6 +108,7 @@ def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, ti
     scene, obj = live_scene
     s = scene.gaip_live
     s.ports = sim.paths[0]
+    draw_panels(bpy.context)
     assert bpy.ops.gaip.live_connect() == {'FINISHED'}
     rt = live_runtime.get()
     sess = rt.session
@@ -97,7 +120,10 @@ def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, ti
     rows = ext.ui.live_panel.sensor_rows(sess.status())
     assert len(rows) == 6 and all("connected" in text and "not calibrated" in text for _, text, _ in rows)
 
+    assert "Not calibrated" in draw_panels(bpy.context)
     assert bpy.ops.gaip.live_calibrate() == {'FINISHED'}
+    assert tick_until(lambda: sess.calibration_status()["phase"] == "hold", 2.0)
+    assert any("hold the pelvis sensor still" in t for t in draw_panels(bpy.context))
     assert tick_until(lambda: sess.calibration_status()["phase"] in ("done", "failed"), 6.0)
     cal = sess.calibration_status()
     assert cal["phase"] == "done", cal["problems"]
@@ -117,6 +143,7 @@ def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, ti
     assert bpy.ops.gaip.live_record() == {'FINISHED'}
     assert sess.recording
     assert tick_until(lambda: sess.status()["recording"]["frames"] >= 150, 4.0)
+    assert any(t.startswith("Recording take_001") for t in draw_panels(bpy.context))
     assert bpy.ops.gaip.live_stop() == {'FINISHED'}
     assert not sess.recording and len(s.takes) == 1
     item = s.takes[0]
@@ -137,6 +164,7 @@ def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, ti
     assert np.degrees(gap).max() > 1.0             # online and offline keys can be told apart
 
     # Re-solve offline: the same Action now holds the offline solve
+    draw_panels(bpy.context)
     assert bpy.ops.gaip.take_resolve_offline(index=0) == {'FINISHED'}
     action = bpy.data.actions[item.action]
     assert item.action == "take_001" and action["gaip_mode"] == "offline" and item.mode == "offline"
