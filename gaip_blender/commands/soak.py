@@ -2,6 +2,8 @@
 bursts) received by the real pipeline (PortReader threads -> Rig -> TakeWriter), with a loss ledger.
 
   python -m gaip_blender soak [--minutes 30] [--speed 10] [--protocol gaip|witmotion] [--model M.onnx]
+  python -m gaip_blender soak --batch-bake 200 [--frames 300] [--model M.onnx] [--drop-actions]
+                                 (batch-bake soak instead: gaip_blender/commands/soak_batch.py)
 
 --minutes is session time; --speed compresses it (the simulator sends, and the rig assembles, at
 60 x speed Hz, so 30 session minutes take 30 / speed real minutes). The simulator runs in a child
@@ -46,6 +48,11 @@ def add_arguments(parser):
     parser.add_argument("--out", type=Path, default=None, help="keep the recorded take here (default: deleted)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="also print the figures as one JSON line")
+    parser.add_argument("--batch-bake", type=int, default=0, metavar="N",
+                        help="instead: bake N generated takes in one headless Blender session (needs bpy)")
+    parser.add_argument("--frames", type=int, default=300, help="frames per generated take (--batch-bake)")
+    parser.add_argument("--drop-actions", action="store_true",
+                        help="--batch-bake control run: remove each Action after baking it")
 
 
 def synthetic_motion(seconds, fps=60.0, seed=0):
@@ -339,6 +346,17 @@ def report(r):
 
 
 def run(args):
+    if args.batch_bake:
+        from .soak_batch import batch_bake_soak, report as batch_report
+        if args.batch_bake < 1 or args.frames < 2:
+            raise InputError("--batch-bake and --frames must be positive")
+        r = batch_bake_soak(args.batch_bake, args.frames, args.model, args.drop_actions, args.out,
+                            progress=lambda line: print(line, flush=True))
+        for line in batch_report(r):
+            print(line)
+        if args.json:
+            print(json.dumps(r))
+        return 0 if r["failed"] == 0 else 1
     r = soak(args.minutes, args.speed, args.protocol, args.drop, args.garbage, args.model, args.out, args.seed,
              progress=lambda line: print(line, flush=True))
     for line in report(r):
