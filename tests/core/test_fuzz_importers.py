@@ -117,3 +117,41 @@ def test_seeds_are_valid_files():
             TARGETS[name].run(data, WORKDIR)
     for data in seeds("dip_pkl")[:3]:
         TARGETS["dip_pkl"].run(data, WORKDIR)
+
+
+def _billion_laughs():
+    ents = "".join(f'<!ENTITY l{i} "{("&l%d;" % (i - 1)) * 10}">' for i in range(1, 10))
+    return ('<?xml version="1.0"?>\n<!DOCTYPE m [<!ENTITY l0 "lololololol">' + ents + ']>\n'
+            '<mvnx><subject frameRate="60"><sensors><sensor label="&l9;"/></sensors></subject></mvnx>').encode()
+
+
+def test_mvnx_entity_expansion_bomb_is_refused_quickly(tmp_path):
+    import time
+    import tracemalloc
+
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    assert_contract("mvnx", _billion_laughs())
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert time.perf_counter() - t0 < 2.0 and peak < 50e6
+
+
+def test_mvnx_external_entities_are_never_read(tmp_path):
+    from gaip_blender.errors import InputError
+    from gaip_blender.importers import load_imu_file
+
+    secret = tmp_path / "secret.txt"
+    secret.write_text("TOP-SECRET-CONTENT")
+    for where in ('<sensor label="&e;"/>', '<sensor label="x"/></sensors><frames><frame type="normal">'
+                  '<sensorOrientation>&e;</sensorOrientation></frame></frames><sensors>'):
+        doc = (f'<?xml version="1.0"?>\n<!DOCTYPE m [<!ENTITY e SYSTEM "file://{secret}">]>\n'
+               f'<mvnx><subject frameRate="60"><sensors>{where}</sensors></subject></mvnx>')
+        p = tmp_path / "xxe.mvnx"
+        p.write_text(doc)
+        try:
+            load_imu_file(p)
+        except InputError as exc:
+            assert "TOP-SECRET" not in str(exc)
+        else:
+            raise AssertionError("an MVNX with an external entity was accepted")
