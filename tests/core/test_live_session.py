@@ -185,11 +185,15 @@ def test_connect_calibrate_record_10s_stop_resolve(tmp_path, engine, cleanup):
     core = slice(20, rec.frames - 5)   # live had real context before/after the take, the solves clamp
     d_model = mean_dist_cm(solved_on.pose[core], solved_off.pose[core])
     d_live = mean_dist_cm(rec.poses[core], solved_off.pose[core])
+    print(f"\nlive vs offline {d_live:.3f} cm, online vs offline {d_model:.3f} cm (mean joint distance, "
+          f"frames {core.start}..{core.stop - 1})")
     assert d_model > 0.05                       # the models really differ: the comparison means something
-    assert d_live <= d_model + 0.2, (d_live, d_model)
-    # with the same input the live path is the online protocol itself
-    assert np.percentile(angle_deg(rec.poses[core], solved_on.pose[core]), 99) < 0.5
-    assert mean_dist_cm(rec.poses[core], solved_on.pose[core]) < 0.1
+    assert d_live <= 1.05 * d_model + 0.01, (d_live, d_model)
+    # with the same input the live path is the online protocol itself (float32 storage of the take aside)
+    print(f"live vs online: max {angle_deg(rec.poses[core], solved_on.pose[core]).max():.4f} deg, "
+          f"{mean_dist_cm(rec.poses[core], solved_on.pose[core]):.5f} cm")
+    assert np.percentile(angle_deg(rec.poses[core], solved_on.pose[core]), 99) < 0.05
+    assert mean_dist_cm(rec.poses[core], solved_on.pose[core]) < 0.01
 
 
 def test_unplug_mid_take_keeps_every_frame_shows_lost_and_resumes(tmp_path, engine, cleanup):
