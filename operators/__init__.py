@@ -3,8 +3,9 @@ CLASSES, a tuple of bpy classes registered in order and unregistered in reverse.
 from . import add_armature, bake, batch_bake
 from . import retarget_rig
 from . import live
+from . import take_export
 
-MODULES = (add_armature, bake, batch_bake, retarget_rig, live)
+MODULES = (add_armature, bake, batch_bake, retarget_rig, live, take_export)
 
 
 def classes():

@@ -149,6 +149,9 @@ class GAIP_PT_takes(bpy.types.Panel):
         row = col.row(align=True)
         row.operator("gaip.take_rebake", text="Re-bake", icon='FILE_REFRESH').mode = 'ONLINE'
         row.operator("gaip.take_resolve_offline", icon='MOD_TIME')
+        row = col.row(align=True)
+        row.operator("gaip.take_export", text="Export BVH", icon='EXPORT').format = 'BVH'
+        row.operator("gaip.take_export", text="Export FBX", icon='EXPORT').format = 'FBX'
         layout.prop(s, "takes_dir")
         layout.operator("gaip.takes_refresh", icon='VIEWZOOM')
 

@@ -1,13 +1,14 @@
 """Bake IMU files to Actions in a .blend, headless (runs Blender's bpy in this process).
 
   python -m gaip_blender bake INPUT... --out takes.blend [--mode online|offline] [--armature NAME|new]
-         [--bvh-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
+         [--bvh-dir DIR] [--fbx-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
 
 INPUT: IMU files (.gtake, DIP-IMU .pkl, Xsens .mvnx, .csv) or folders searched for them. Each file
 becomes one Action named after it (its file name without extension) on one armature: `new` (default)
 creates an SMPL armature, NAME uses that armature of the --out file (which is then opened first; an
 existing --out file is always added to, and a take baked again replaces its Action). --bvh-dir also
-exports every baked take with Blender's own BVH exporter. A file that fails is reported and skipped;
+exports every baked take with Blender's own BVH exporter, --fbx-dir with its FBX exporter
+(armature + its meshes, the take's Action baked). A file that fails is reported and skipped;
 a summary ends the run and the exit status is 1 if any file failed. The .blend is written atomically
 (temporary file, then rename) and not at all when no file could be baked.
 """
@@ -27,6 +28,8 @@ def add_arguments(parser):
     parser.add_argument("--armature", default="new", metavar="NAME|new",
                         help="armature of --out to key, or 'new' for a new SMPL armature (default)")
     parser.add_argument("--bvh-dir", type=Path, default=None, metavar="DIR", help="also export each take to DIR/<take>.bvh")
+    parser.add_argument("--fbx-dir", type=Path, default=None, metavar="DIR",
+                        help="also export each take to DIR/<take>.fbx (armature, its meshes, the take's animation)")
     parser.add_argument("--model", type=Path, default=None, help="ONNX model, card beside it (default: shipped)")
     parser.add_argument("--scheme", choices=("smpl", "smplx", "fbx"), default="smpl",
                         help="bone names of a new armature (default smpl)")
@@ -61,6 +64,25 @@ def save_blend(bpy, out):
     return out
 
 
+def export_fbx_all(ext, results, folder):
+    """Each baked take to folder/<action>.fbx with Blender's FBX exporter; returns how many failed."""
+    import importlib
+    import bpy
+    export_take = importlib.import_module(f"{ext.__name__}.operators.export_take").export_take
+    failed = 0
+    for r in results:
+        if r.error:
+            continue
+        try:
+            path = export_take(bpy.data.objects[r.armature], bpy.data.actions[r.action], Path(folder) / f"{r.action}.fbx")
+            print(f"fbx     {r.path} -> {path}", flush=True)
+        except Exception as exc:  # one export must not stop the others; it fails the run
+            failed += 1
+            print(f"FAILED  {r.path}: baked to Action {r.action!r}, but the FBX export failed ({exc})",
+                  file=sys.stderr, flush=True)
+    return failed
+
+
 def run(args):
     if args.out.suffix.lower() != ".blend":
         raise InputError("--out must be a .blend file", path=args.out)
@@ -87,6 +109,7 @@ def run(args):
     except errors.GaipError as exc:  # the Blender layer's copy of the error classes
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    fbx_failed = export_fbx_all(ext, results, args.fbx_dir) if args.fbx_dir is not None else 0
     for line in baking.summary_lines(results)[:-1]:
         print(line, file=sys.stdout if line.startswith("ok") else sys.stderr, flush=True)
     baked = [r for r in results if not r.error]
@@ -96,5 +119,7 @@ def run(args):
         print(f"wrote {out}: {len(baked)} Action(s) on armature {obj.name!r}, mode {args.mode}, "
               f"model {engine.card.get('version')}")
     summary = baking.summary_lines(results)[-1]
+    if fbx_failed:
+        summary += f", {fbx_failed} FBX export(s) failed"
     print(f"summary: {summary} in {time.perf_counter() - t0:.1f} s" + ("" if baked else "; nothing written"))
-    return 0 if all(r.ok for r in results) and n else 1
+    return 0 if all(r.ok for r in results) and n and not fbx_failed else 1
