@@ -203,8 +203,9 @@ class GAIP_OT_live_connect(bpy.types.Operator):
         except GaipError as exc:
             self.report({'WARNING'}, f"live preview is off (recording still works): {exc}")
         sess = LiveSession(specs, engine=engine).start()
+        sim = rt.simulator
         rt.reset()
-        rt.session = sess
+        rt.session, rt.simulator = sess, sim
         obj = target_armature(context)
         rt.target = obj.name if obj is not None else ""
         live_tick.start_timer()

@@ -228,3 +228,21 @@ def test_sensor_rows_show_a_lost_sensor():
                            "reconnected_since_calibration": False}]}
     (label, text, icon), = ext.ui.live_panel.sensor_rows(status)
     assert label == "head" and text.startswith("lost") and "2.5 s ago" in text and icon == 'ERROR'
+
+
+def test_simulator_button_streams_a_take_to_connect_to(live_scene):
+    import os
+    from pathlib import Path
+    scene, obj = live_scene
+    s = scene.gaip_live
+    s.sim_take = str(Path(EXAMPLE).resolve())
+    assert bpy.ops.gaip.live_simulator() == {'FINISHED'}
+    rt = live_runtime.get()
+    sim = rt.simulator
+    assert sim is not None and s.ports == sim.paths[0] and os.path.exists(sim.paths[0])
+    assert bpy.ops.gaip.live_connect() == {'FINISHED'}
+    assert live_runtime.get().simulator is sim        # connecting keeps the simulator running
+    sess = live_runtime.get().session
+    assert tick_until(lambda: all(r["state"] == "ok" for r in sess.status()["sensors"]), 3.0)
+    assert bpy.ops.gaip.live_disconnect() == {'FINISHED'}
+    assert not os.path.exists(sim.paths[0]) or not sim.ports[0].connected

@@ -273,3 +273,23 @@ def test_garbage_burst_no_crash_bounded_loss(tmp_path, engine, cleanup):
     assert st["sensors"][0]["garbage_bytes"] > 1000
     for s in range(6):
         match_sent(take, sim.log, s)
+
+
+def test_calibrating_while_moving_is_rejected_and_the_old_calibration_stays(tmp_path, cleanup):
+    ori, acc = smooth_motion(T=5 * 60)
+    sim = Simulator(ori, acc, protocol="gaip", seed=6, calibration_phase=False).open()
+    cleanup(sim)
+    old = truth_calibration(sim)
+    sess = LiveSession(specs(sim), calibration=old).start()     # no engine: calibration and recording only
+    cleanup(sess)
+    assert wait_until(lambda: sess.connected, 3.0)
+    sim.start()
+    sess.begin_calibration(countdown_s=0.1, hold_s=0.6, transition_s=0.1, tpose_s=0.6)
+    st = wait_until(lambda: sess.calibration_status()["phase"] in (wizard.DONE, wizard.FAILED) and
+                    sess.calibration_status(), 4.0)
+    assert st and st["phase"] == wizard.FAILED and st["valid"]
+    assert any("moved during" in p and "keep it still" in p for p in st["problems"])
+    assert sess.calibration is old
+    sess.begin_calibration(countdown_s=5.0, hold_s=1.0, transition_s=1.0, tpose_s=1.0)
+    sess.cancel_calibration()
+    assert sess.calibration_status()["phase"] == wizard.CANCELLED and sess.calibration is old
