@@ -259,6 +259,10 @@ def test_garbage_burst_no_crash_bounded_loss(tmp_path, engine, cleanup):
     with sim._lock:
         sim.ports[0].write(junk.tobytes())
     time.sleep(1.0)
+    # mid-take the file already holds every frame so far (what a crash of the UI would leave)
+    n_live = sess.status()["recording"]["frames"]
+    partial = read_take(path)
+    assert not partial.complete and n_live - 2 <= len(partial) <= n_live + 2
     rec = sess.stop_recording()
     sent = sim.samples_sent.copy()
     sess.stop()
