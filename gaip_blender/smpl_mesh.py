@@ -26,6 +26,9 @@ class SmplModel:
 
 def load_smpl_model(path):
     path = Path(path)
+    if path.suffix.lower() == ".pkl":  # plain-array pickles, through the restricted loader (smpl_body)
+        from .smpl_body import load_smpl_body, smpl_model
+        return smpl_model(load_smpl_body(path))
     if path.suffix.lower() != ".npz":
         raise InputError("only .npz SMPL model files are read (the .pkl ones need chumpy); convert it to .npz "
                          "with keys v_template, weights, J_regressor, kintree_table, posedirs", path=path)
