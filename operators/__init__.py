@@ -4,8 +4,9 @@ from . import add_armature, bake, batch_bake
 from . import retarget_rig
 from . import live
 from . import take_export
+from . import smpl_body
 
-MODULES = (add_armature, bake, batch_bake, retarget_rig, live, take_export)
+MODULES = (add_armature, bake, batch_bake, retarget_rig, live, take_export, smpl_body)
 
 
 def classes():

@@ -18,8 +18,11 @@ SCHEME_ITEMS = (
 )
 
 
-def build_smpl_armature(collection, name="SMPL", scheme="smpl", location=(0.0, 0.0, 0.0)):
+def build_smpl_armature(collection, name="SMPL", scheme="smpl", location=(0.0, 0.0, 0.0), joints=None):
     """Create a 24-bone armature object at SMPL's neutral rest joints (z-up), linked to collection.
+
+    joints: (24,3) other rest joints in the SMPL frame (a shaped SMPL body's); they are stored on the
+    object ("gaip_smpl_joints") so ArmatureMap measures the armature against them, not the neutral body.
 
     Bones are parented like SMPL, unconnected (so heads sit exactly on the joints), in quaternion
     rotation mode. Returns the object. Works headless: edit bones are made through a temporary
@@ -32,7 +35,7 @@ def build_smpl_armature(collection, name="SMPL", scheme="smpl", location=(0.0, 0
     obj = bpy.data.objects.new(name, data)
     obj.location = location
     collection.objects.link(obj)
-    heads, tails = blender_space.rest_bone_layout()
+    heads, tails = blender_space.rest_bone_layout(joints)
     view_layer = bpy.context.view_layer
     previous_active = view_layer.objects.active
     view_layer.objects.active = obj
@@ -55,6 +58,8 @@ def build_smpl_armature(collection, name="SMPL", scheme="smpl", location=(0.0, 0
     for pb in obj.pose.bones:
         pb.rotation_mode = 'QUATERNION'
     obj["gaip_scheme"] = scheme
+    if joints is not None:
+        obj["gaip_smpl_joints"] = np.asarray(joints, dtype=np.float64).ravel().tolist()
     return obj
 
 
@@ -72,7 +77,9 @@ class ArmatureMap:
         self.names = scheme_names(self.scheme)
         mats = np.array([np.array(bones[n].matrix_local) for n in self.names])
         self.rest_rots = mats[:, :3, :3]
-        self.frame, self.scale = blender_space.frame_from_rest(mats[:, :3, 3])
+        ref = obj.get("gaip_smpl_joints")  # built at a shaped body's joints: measure against those
+        ref = np.array(list(ref), dtype=np.float64).reshape(NUM_JOINTS, 3) if ref is not None else None
+        self.frame, self.scale = blender_space.frame_from_rest(mats[:, :3, 3], joints_smpl=ref)
         parents = {b.name: (b.parent.name if b.parent else None) for b in bones}
         self.ancestors = blender_space.driven_ancestors(parents, self.names)
 

@@ -16,6 +16,7 @@ class GAIP_PT_main(bpy.types.Panel):
         col.label(text="Armature")
         col.operator_menu_enum("gaip.add_smpl_armature", "scheme", text="Add SMPL armature",
                                icon='ARMATURE_DATA')
+        col.operator("gaip.add_smpl_body", text="Add SMPL body", icon='OUTLINER_OB_ARMATURE')
 
 
 CLASSES = (GAIP_PT_main,)
