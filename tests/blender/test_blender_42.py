@@ -15,7 +15,8 @@ PY42 = ROOT / ".venv42" / "bin" / "python"
 pytestmark = [pytest.mark.blender, pytest.mark.skipif(not PY42.exists(), reason="no .venv42 (make venv42)")]
 SUITES = ["tests/blender/test_keyframing.py", "tests/blender/test_armature_pose.py",
           "tests/blender/test_retarget_rig_blender.py", "tests/blender/test_mannequin_blender.py",
-          "tests/blender/test_export_take.py"]
+          "tests/blender/test_export_take.py", "tests/blender/test_take_export_operator.py",
+          "tests/blender/test_smpl_body_blender.py"]
 
 
 def run42(*args, timeout=600):
