@@ -263,7 +263,7 @@ def main(argv=None):
     variants = [Variant(s, label, Path(args.config_dir) / f, role, args)
                 for s, label, f, role in VARIANTS if s in wanted]
     variants += [ExtraRun(spec, args) for spec in args.extra]
-    order = sorted(variants, key=lambda v: v.short not in FIRST)
+    order = sorted(variants, key=lambda v: (v.short not in FIRST, v.role != "extra"))   # extras: eval only
     t0 = time.time()
     with ThreadPoolExecutor(max_workers=max(1, args.parallel)) as pool:
         done = dict(zip([v.short for v in order], pool.map(lambda v: v.run(), order)))
