@@ -6,6 +6,7 @@ the file can run. Shape is the template (betas = 0). The original `.pkl` files h
 and are refused with a message: convert them to .npz first (e.g. with numpy, from a Python that has
 chumpy). Skinning is standard linear blend skinning with pose blend shapes.
 """
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,7 +36,7 @@ def load_smpl_model(path):
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(f"cannot read the SMPL model ({exc})", path=path) from None
     for key in ("v_template", "weights", "J_regressor"):
         if key not in arrays:

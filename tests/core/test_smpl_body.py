@@ -113,3 +113,5 @@ def test_other_files_are_clear_errors(tmp_path, arrays):
     (tmp_path / "junk.npz").write_bytes(b"PK\x03\x04junk")
     with pytest.raises(InputError, match="cannot read"):
         load_smpl_body(tmp_path / "junk.npz")
+    with pytest.raises(InputError, match="cannot read"):  # the metric's loader too (was a raw BadZipFile)
+        load_smpl_model(tmp_path / "junk.npz")
