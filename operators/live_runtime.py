@@ -8,12 +8,20 @@ import bpy
 import numpy as np
 
 from ..gaip_blender import blender_space
+from ..gaip_blender.rotations import matrix_to_quat
+from ..gaip_blender.skeleton import PARENTS
 from .armature import ArmatureMap
 
 
 class BoneConverter:
     """SMPL pose (24,3,3) -> rotation_quaternion of the SMPL bones (24,4), numpy only: safe to run in
-    the session's engine thread. `index` places them in obj.pose.bones order."""
+    the session's engine thread. `index` places them in obj.pose.bones order.
+
+    Same result as blender_space.pose_bone_quaternions. When every bone's nearest driven ancestor is
+    its SMPL parent (any armature built by this project, most SMPL rigs), that function's
+    B^T (F G_parent F^T)^T (F G F^T) B reduces to B^T F L F^T B with the local rotation L (F is a
+    rotation), so no forward kinematics is needed: two batched 3x3 products per pose.
+    """
 
     def __init__(self, obj, amap):
         self.key = (obj.name, obj.data.name)
@@ -21,10 +29,17 @@ class BoneConverter:
         order = {pb.name: i for i, pb in enumerate(obj.pose.bones)}
         self.index = np.array([order[n] for n in amap.names])
         self.n_bones = len(order)
+        self.direct = bool(np.array_equal(np.asarray(amap.ancestors), np.asarray(PARENTS)))
+        f = np.asarray(amap.frame, dtype=np.float64)
+        b = np.asarray(amap.rest_rots, dtype=np.float64)
+        self._left = np.swapaxes(b, -1, -2) @ f          # B^T F
+        self._right = f.T @ b                           # F^T B
 
     def __call__(self, pose):
-        return blender_space.pose_bone_quaternions(np.asarray(pose, dtype=np.float64)[None], self.rest_rots,
-                                                   self.frame, self.ancestors)[0]
+        pose = np.asarray(pose, dtype=np.float64)
+        if self.direct:
+            return matrix_to_quat(self._left @ pose @ self._right)
+        return blender_space.pose_bone_quaternions(pose[None], self.rest_rots, self.frame, self.ancestors)[0]
 
 
 class Runtime:

@@ -138,6 +138,10 @@ def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, ti
     _, pos = forward_kinematics(lp.pose.astype(np.float64))
     assert np.abs(world_heads(obj, amap.names) - blender_space.smpl_to_blender(pos)).max() < 1e-4
     assert len(sess.applied_latency) > 10
+    conv = rt.converter
+    assert conv.direct and lp.converted is not None and lp.converted[0] is conv   # converted off the main thread
+    want = expected_quats(amap, lp.pose[None], [0])[0]
+    assert quat_angle(conv(lp.pose), want).max() < 1e-6
 
     assert tick_until(lambda: sim.elapsed() > sim.phases[2][1] + 0.1, 5.0)
     assert bpy.ops.gaip.live_record() == {'FINISHED'}
