@@ -23,7 +23,8 @@ from .data import read_cache, read_manifest
 def manifest_summary(cache):
     """Minutes, clips, subjects, sources and licences per split of a corpus cache."""
     manifest = read_manifest(cache)
-    out = {"cache": str(cache), "manifest_version": manifest.get("version"), "splits": {}}
+    out = {"cache": str(cache), "manifest_version": manifest.get("version"),
+           "built": manifest.get("built"), "code_version": manifest.get("code_version"), "splits": {}}
     for split in sorted({c.get("split") for c in manifest["clips"]}):
         clips = [c for c in manifest["clips"] if c.get("split") == split and not c.get("mirrored")]
         out["splits"][split] = {
@@ -62,9 +63,11 @@ def evaluate(onnx_path, card_path, cache, split="val"):
     from gaip_blender.engine import Engine
     engine = Engine(onnx_path, card_path, threads=2)
     clips = read_cache(cache, split)
+    manifest = read_manifest(cache)
     if not clips:
         raise SystemExit(f"{cache}: no clips in split {split!r}")
-    return {"split": split, **evaluate_clips(engine, clips)}
+    return {"split": split, "cache": str(cache), "cache_built": manifest.get("built"),
+            "cache_code_version": manifest.get("code_version"), **evaluate_clips(engine, clips)}
 
 
 def main(argv=None):
