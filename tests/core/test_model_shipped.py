@@ -1,0 +1,47 @@
+"""The shipped models/gaip.onnx is a trained model that matches its card (onnxruntime only, no torch)."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+from gaip_blender import metrics as M  # noqa: E402
+from gaip_blender.model_card import DEFAULT_MODEL, verify_model  # noqa: E402
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
+pytestmark = pytest.mark.skipif(not DEFAULT_MODEL.exists(), reason="models/gaip.onnx not shipped")
+
+
+def test_card_matches_the_file_and_documents_the_training():
+    card, _ = verify_model()
+    assert card["opset"] == 17 and card["fps"] == 60
+    assert card["bytes"] <= 30e6 and DEFAULT_MODEL.stat().st_size == card["bytes"]
+    train = card["training"]
+    assert train["command"].startswith("python -m models.train --config ")
+    assert train["config"]["model"]["arch"] == "gaip" and train["git_commit"]
+    assert train["data"]["splits"]["train"]["minutes"] > 0 and train["data"]["splits"]["train"]["licences"]
+    for mode in ("offline", "online"):
+        for key in ("sip_deg", "ang_deg", "pos_cm", "jitter"):
+            assert np.isfinite(card["metrics"][mode][key]["mean"])
+    assert max(card["export"]["parity_max_abs_diff"].values()) < 1e-4
+
+
+@pytest.mark.parametrize("name,ratio", [
+    ("cmu-daz_salsa_01_short.bvh", 0.3),              # CMU salsa (a training subject)
+    ("HDM_bd_depositFloorR_001_120_short.amc", 0.75),  # HDM05: another lab, never trained on
+])
+def test_trained_model_beats_the_rest_pose(name, ratio):
+    from gaip_blender.engine import Engine
+    from gaip_blender.imu_synth import synthesize
+    from gaip_blender.motion import load_smpl_motion
+    motion = load_smpl_motion(FIXTURES / name)
+    ori, acc = synthesize(motion)
+    engine = Engine()
+    rest = np.broadcast_to(np.eye(3), motion.local_rots.shape).copy()
+    rest[:, 0] = ori[:, 5]                          # the same root, everything else at rest
+    baseline = M.sequence_metrics(rest, motion.local_rots)["pos_cm"]
+    for mode in ("offline", "online"):
+        pose = engine.solve(ori, acc, mode=mode).pose
+        err = M.sequence_metrics(pose, motion.local_rots)["pos_cm"]
+        assert err < ratio * baseline, (mode, err, baseline)
