@@ -292,7 +292,10 @@ def main(argv=None):
     scene = bpy.context.scene
     scene["gaip_demo_model"] = model_note
     scene["gaip_demo_model_path"] = str(model_path)
-    figures, results, rec = build_scene(bpy, ext, args.take, model_path)
+    try:
+        figures, results, rec = build_scene(bpy, ext, args.take, model_path)
+    except ext.gaip_blender.errors.GaipError as exc:  # e.g. a model that does not match its card
+        raise SystemExit(f"demo: {exc}") from None
     check_posed(bpy, figures)
     report_accuracy(ext, bpy, results, rec)
     out = Path(args.out).resolve()
