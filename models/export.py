@@ -115,12 +115,20 @@ def main(argv=None):
     ap.add_argument("--cache", help="corpus cache for the validation metrics (default: config's)")
     ap.add_argument("--version", default="1.0.0", help="model version written into the card")
     ap.add_argument("--no-metrics", action="store_true", help="skip validation metrics (tests)")
+    ap.add_argument("--card-only", action="store_true",
+                    help="keep the existing --out file (no re-export): check its parity with the "
+                         "checkpoint and rewrite its card")
     args = ap.parse_args(argv)
 
     from gaip_blender.model_card import write_card
     torch.set_num_threads(2)
     graph, st = load_checkpoint(args.checkpoint)
-    out = export_onnx(graph, args.out)
+    if args.card_only:
+        out = Path(args.out)
+        if not out.is_file():
+            raise SystemExit(f"{out}: no exported model to write a card for")
+    else:
+        out = export_onnx(graph, args.out)
     sess = ort_session(out)
     rng = np.random.default_rng(0)
     par = {"random": parity(graph, sess, *random_inputs(rng, 2, 64)),
@@ -142,6 +150,9 @@ def main(argv=None):
         "export": {"command": "python -m models.export " + " ".join(argv if argv is not None else sys.argv[1:]),
                    "parity_max_abs_diff": par},
     }
+    if args.card_only and card_path.is_file():      # keep the record of the command that wrote the .onnx
+        old = json.loads(card_path.read_text()).get("export", {})
+        extra["export"]["onnx_written_by"] = old.get("onnx_written_by", old.get("command"))
     write_card(out, card_path, version=args.version, name="gaip", fps=IO_SPEC["fps"], **extra)
     if not args.no_metrics:
         from .evaluate import evaluate, manifest_summary
@@ -154,14 +165,22 @@ def main(argv=None):
         t0 = time.time()
         extra["metrics"] = evaluate(out, card_path, cache, split)
         extra["metrics"]["seconds"] = round(time.time() - t0, 1)
+        if "crosslab" in extra["training"]["data"]["splits"]:    # another lab (HDM05), never trained on
+            extra["metrics_crosslab"] = evaluate(out, card_path, cache, "crosslab")
         from .bench import ort_speed
         extra["speed"] = {**ort_speed(out), "threads": 1, "onnxruntime": __import__("onnxruntime").__version__,
-                          "note": "online = one 26-frame window, batch 1; offline = one 3600-frame sequence"}
+                          "load_average_1min": round(__import__("os").getloadavg()[0], 2),
+                          "note": "online = one 26-frame window, batch 1; offline = one 3600-frame sequence; "
+                                  "measured at export on a shared 2-core machine (see load_average)"}
         write_card(out, card_path, version=args.version, name="gaip", fps=IO_SPEC["fps"], **extra)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, sha256 {sha256(out)[:12]}...) and {card_path}")
     print(f"parity torch vs onnxruntime (max abs diff): {par}")
     if "metrics" in extra:
-        print(json.dumps({"metrics": extra["metrics"], "speed": extra["speed"]}, indent=2))
+        def brief(m):
+            return {mode: {k: round(v["mean"], 2) for k, v in m[mode].items() if v}
+                    for mode in ("offline", "online")}
+        print(json.dumps({"val": brief(extra["metrics"]), "crosslab": brief(extra.get("metrics_crosslab"))
+                          if "metrics_crosslab" in extra else None, "speed": extra["speed"]}, indent=2))
     return 0
 
 

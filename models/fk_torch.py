@@ -69,19 +69,19 @@ def matrix_to_sixd(m):
 def trunk_to_full_global(rel15):
     """15 reduced-joint global rotations (..., 15, 3, 3) relative to the root -> all 24 (..., 24, 3, 3)
     with the root identity and every ignored joint carrying its parent's rotation (local identity)."""
-    eye = torch.eye(3, dtype=rel15.dtype).expand(rel15.shape[:-3] + (1, 3, 3))
-    return torch.index_select(torch.cat([eye, rel15], dim=-3), -3, FULL_INDEX)
+    eye = torch.eye(3, dtype=rel15.dtype, device=rel15.device).expand(rel15.shape[:-3] + (1, 3, 3))
+    return torch.index_select(torch.cat([eye, rel15], dim=-3), -3, FULL_INDEX.to(rel15.device))
 
 
 def global_to_local(glob):
     """(..., 24, 3, 3) global -> local rotations (the root keeps its global rotation)."""
-    par = torch.index_select(glob, -3, PARENT_INDEX[1:])
+    par = torch.index_select(glob, -3, PARENT_INDEX[1:].to(glob.device))
     rest = torch.matmul(par.transpose(-1, -2), glob[..., 1:, :, :])
     return torch.cat([glob[..., :1, :, :], rest], dim=-3)
 
 
 def positions(glob):
     """Joint positions (..., 24, 3) relative to the root of global rotations (..., 24, 3, 3)."""
-    par = torch.index_select(glob, -3, PARENT_INDEX)
-    bones = torch.matmul(par, OFFSETS.to(glob.dtype).unsqueeze(-1)).squeeze(-1)   # (..., 24, 3)
-    return torch.matmul(ANCESTORS.to(glob.dtype), bones)
+    par = torch.index_select(glob, -3, PARENT_INDEX.to(glob.device))
+    bones = torch.matmul(par, OFFSETS.to(glob).unsqueeze(-1)).squeeze(-1)   # (..., 24, 3)
+    return torch.matmul(ANCESTORS.to(glob), bones)

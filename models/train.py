@@ -74,6 +74,18 @@ def apply_overrides(cfg, items):
     return cfg
 
 
+def pick_device(cfg):
+    """cfg["device"]: "cpu" (default), "cuda" or "auto" (cuda when available)."""
+    want = cfg.get("device", "cpu")
+    if want == "auto":
+        want = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(want)
+
+
+def to_device(batch, dev):
+    return {k: v.to(dev, non_blocking=True) for k, v in batch.items()}
+
+
 def train_settings(cfg):
     return {**TRAIN_DEFAULTS, **cfg["train"]}
 
@@ -277,8 +289,10 @@ def main(argv=None):
           f"({frames / 3600:.1f} min), {len(sampler.index)} windows; {len(val_clips)} val clips; "
           f"loaded in {time.time() - t_load:.0f} s", flush=True)
 
-    model = build_model(cfg["model"])
-    disc = Discriminator(**cfg.get("disc", {})) if tc["use_adv"] else None
+    dev = pick_device(cfg)
+    vb = [to_device(b, dev) for b in vb]
+    model = build_model(cfg["model"]).to(dev)
+    disc = Discriminator(**cfg.get("disc", {})).to(dev) if tc["use_adv"] else None
     opt_g = torch.optim.Adam(model.parameters(), lr=tc["lr"])
     opt_d = torch.optim.Adam(disc.parameters(), lr=tc.get("lr_d", tc["lr"])) if disc else None
     n_pre, n_joint = int(tc["pretrain_steps"]), int(tc["joint_steps"])
@@ -293,14 +307,16 @@ def main(argv=None):
     step, elapsed0, best = 0, 0.0, float("inf")
     ckpt = out_dir / "last.pt"
     if ckpt.exists() and not args.fresh:
-        st = torch.load(ckpt, weights_only=False)
+        st = torch.load(ckpt, map_location=dev, weights_only=False)
         model.load_state_dict(st["model"])
         opt_g.load_state_dict(st["opt_g"])
         if disc is not None:
             disc.load_state_dict(st["disc"])
             opt_d.load_state_dict(st["opt_d"])
         sampler.load_state(st["sampler"])
-        torch.set_rng_state(st["torch_rng"])
+        torch.set_rng_state(st["torch_rng"].cpu())
+        if dev.type == "cuda" and st.get("cuda_rng") is not None:
+            torch.cuda.set_rng_state_all([t.cpu() for t in st["cuda_rng"]])
         step, elapsed0, best = st["step"], st["elapsed_s"], st["best"]
         pre_end = st.get("pre_end")
         print(f"[{cfg['name']}] resumed from {ckpt} at step {step}", flush=True)
@@ -309,7 +325,7 @@ def main(argv=None):
     run_info = {"command": "python -m models.train " + " ".join(argv if argv is not None else sys.argv[1:]),
                 "config_path": str(args.config), "config": cfg, "git_commit": git_commit(),
                 "data": data_src, "train_clips": len(train_clips), "train_frames": frames,
-                "val_clips": len(val_clips), "torch": torch.__version__}
+                "val_clips": len(val_clips), "torch": torch.__version__, "device": str(dev)}
     (out_dir / "run.json").write_text(json.dumps(run_info, indent=2))
     if not args.synthetic and (Path(data_src) / "manifest.json").exists():   # what this run trained on
         shutil.copyfile(Path(data_src) / "manifest.json", out_dir / "manifest.json")
@@ -325,6 +341,7 @@ def main(argv=None):
                      "disc": disc.state_dict() if disc else None,
                      "opt_d": opt_d.state_dict() if opt_d else None, "sampler": sampler.state(),
                      "torch_rng": torch.get_rng_state(), "elapsed_s": elapsed,
+                     "cuda_rng": torch.cuda.get_rng_state_all() if dev.type == "cuda" else None,
                      "best": best, "pre_end": pre_end}, path)
 
     model.train()
@@ -343,7 +360,7 @@ def main(argv=None):
         lr = cosine(base, progress, tc["lr_min_ratio"])
         for g in opt_g.param_groups:
             g["lr"] = lr
-        batch = sampler.next()
+        batch = to_device(sampler.next(), dev)
         parts = train_step(model, disc, opt_g, opt_d, batch, step, gate, tc)
         parts.pop("d_stepped")
         step += 1
