@@ -17,7 +17,7 @@ import numpy as np
 
 from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.importers import is_imu_file
-from ..gaip_blender.take_solve import solve_take
+from ..gaip_blender.take_solve import MAX_NAME, solve_take, take_name
 from .armature import ArmatureMap, build_smpl_armature
 from .keyframing import write_pose_action
 
@@ -146,11 +146,11 @@ def bake_files(scene, paths, engine, mode="offline", target=NEW, scheme="smpl", 
     else:
         holder["obj"] = find_armature(target) if isinstance(target, str) else target
         target_fn = holder["obj"]
-    results = []
+    results, used = [], set()
     for i, path in enumerate(paths):
         if progress is not None:
             progress(i, len(paths), path)
-        name = None if not name_suffix else _suffixed(path, name_suffix)
+        name = _run_unique(take_name(path.stem + name_suffix + ".x"), used)
         res = bake_file(scene, path, engine, mode, target_fn, name)
         if res.ok and bvh_dir is not None:
             folder = path.parent if bvh_dir == BESIDE else Path(bvh_dir)
@@ -167,9 +167,15 @@ def bake_files(scene, paths, engine, mode="offline", target=NEW, scheme="smpl", 
     return results, obj
 
 
-def _suffixed(path, suffix):
-    from ..gaip_blender.take_solve import take_name
-    return take_name(Path(path).stem + suffix + ".x")
+def _run_unique(name, used):
+    """Two files of one run with the same name (a/take.gtake, b/take.gtake) must not replace each
+    other's Action: later ones get _2, _3, ... (deterministic for a sorted file list)."""
+    unique, k = name, 1
+    while unique in used:
+        k += 1
+        unique = f"{name[:MAX_NAME - 1 - len(str(k))]}_{k}"
+    used.add(unique)
+    return unique
 
 
 def imu_files_in(folder, recursive=True):

@@ -210,3 +210,12 @@ def test_several_selected_files_become_one_action_each_on_one_armature(empty_sce
     assert sorted(a.name for a in bpy.data.actions) == ["jump", "walk"]
     assert [o.name for o in bpy.data.objects if o.type == 'ARMATURE'] == ["SMPL"]
     assert bpy.data.objects["SMPL"].animation_data.action.name == "jump"  # the last one selected
+
+
+def test_same_named_files_in_one_batch_keep_their_own_actions(empty_scene, model, tmp_path):
+    for sub, seed in (("day1", 1), ("day2", 2)):
+        (tmp_path / sub).mkdir()
+        write_take(tmp_path / sub / "warmup.gtake", 40, seed)
+    assert bpy.ops.gaip.batch_bake_folder(directory=str(tmp_path), target='__NEW__', model_path=model) == {'FINISHED'}
+    assert sorted(a.name for a in bpy.data.actions) == ["warmup", "warmup_2"]
+    assert bpy.data.actions["warmup"]["gaip_source"].endswith("day1/warmup.gtake")
