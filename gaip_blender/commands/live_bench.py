@@ -114,6 +114,7 @@ def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, 
             sess.applied_latency.clear()
             sess.ready_latency.clear()
             sess.publish_latency.clear()
+            sess.overhead_latency.clear()
             tick_s.clear()
             frames0 = sess.frames_seen
             cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -123,6 +124,7 @@ def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, 
             applied = list(sess.applied_latency)
             ready = list(sess.ready_latency)
             publish = list(sess.publish_latency)
+            overhead = list(sess.overhead_latency)
             engine_s = list(sess.engine_seconds)
             rec = sess.stop()
             rt.reset()
@@ -133,6 +135,7 @@ def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, 
             "poses_applied": len(applied), "recorded_frames": rec.frames if rec is not None else 0,
             "applied_ms": live.latency_summary(applied), "ready_ms": live.latency_summary(ready),
             "publish_ms": live.latency_summary(publish),
+            "overhead_ms": live.latency_summary(overhead),
             "tick_ms": live.latency_summary(tick_s), "engine_push_ms": live.latency_summary(engine_s),
             "cpu_pct_of_one_core": 100 * (cpu1 - cpu0) / (wall1 - wall0), "cpus": os.cpu_count()}
 
@@ -154,6 +157,7 @@ def run(args):
     print(f"{r['protocol']}: {r['frames']} rig frames in {r['seconds']:.1f} s ({r['fps']:.1f} fps), "
           f"{r['poses_applied']} poses applied, {r['recorded_frames']} frames recorded")
     for key, what in (("applied_ms", "arrival -> pose applied on the armature"),
+                      ("overhead_ms", "the same minus the engine's compute"),
                       ("publish_ms", "arrival -> rig frame published"),
                       ("ready_ms", "arrival -> pose ready (engine done)"),
                       ("engine_push_ms", "engine: calibrate + online push"),

@@ -42,6 +42,7 @@ class LivePose:
     t_ready: float        # when the engine returned it (host clock)
     recording: bool       # the frame lies inside the take being recorded
     converted: tuple = None   # (converter, converter(pose)) when LiveSession.pose_converter was set
+    engine_s: float = 0.0     # seconds the engine thread spent on it (calibrate, model, conversion)
 
 
 @dataclass
@@ -94,6 +95,7 @@ class LiveSession:
         self.ready_latency = collections.deque(maxlen=3600)     # seconds, arrival -> pose returned
         self.publish_latency = collections.deque(maxlen=3600)   # seconds, arrival -> rig frame published
         self.engine_seconds = collections.deque(maxlen=3600)    # seconds per push (calibrate + model)
+        self.overhead_latency = collections.deque(maxlen=3600)  # applied latency minus the engine's compute
         if calibration is not None:
             self.set_calibration(calibration)
 
@@ -336,8 +338,9 @@ class LiveSession:
                 in_take = True
         t_ready = self.clock()
         arrival = frame.newest_arrival()
-        self._latest_pose = LivePose(idx, pose, joints, arrival, t_ready, in_take, converted)
-        self.engine_seconds.append(time.perf_counter() - t0)
+        spent = time.perf_counter() - t0
+        self._latest_pose = LivePose(idx, pose, joints, arrival, t_ready, in_take, converted, spent)
+        self.engine_seconds.append(spent)
         if np.isfinite(arrival):
             self.ready_latency.append(t_ready - arrival)
 
@@ -351,6 +354,7 @@ class LiveSession:
         t = self.clock() if t_applied is None else t_applied
         if pose is not None and np.isfinite(pose.t_arrival):
             self.applied_latency.append(t - pose.t_arrival)
+            self.overhead_latency.append(t - pose.t_arrival - pose.engine_s)
 
     def status(self):
         """{"sensors": [per-sensor dict], "calibration": {...}, "recording": {...}, "engine": {...}}.
