@@ -109,7 +109,8 @@ def run(args):
     except errors.GaipError as exc:  # the Blender layer's copy of the error classes
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    fbx_failed = export_fbx_all(ext, results, args.fbx_dir) if args.fbx_dir is not None else 0
+    fbx_dir = getattr(args, "fbx_dir", None)  # callers building args by hand may leave it out
+    fbx_failed = export_fbx_all(ext, results, fbx_dir) if fbx_dir is not None else 0
     for line in baking.summary_lines(results)[:-1]:
         print(line, file=sys.stdout if line.startswith("ok") else sys.stderr, flush=True)
     baked = [r for r in results if not r.error]
