@@ -160,11 +160,11 @@ def bench_online(engine, graph, frames, ref_frames):
     stream = engine.stream()
     for t in range(100):  # warm-up, and the window fills
         stream.push(ori[t], acc[t])
-    lat = np.empty(frames)
+    lat, cpu = np.empty(frames), np.empty(frames)
     for k in range(frames):
-        t = time.perf_counter()
+        c, t = time.thread_time(), time.perf_counter()
         stream.push(ori[100 + k], acc[100 + k])
-        lat[k] = time.perf_counter() - t
+        lat[k], cpu[k] = time.perf_counter() - t, time.thread_time() - c
     o, a = torch.from_numpy(ori), torch.from_numpy(acc)
     ref = np.empty(ref_frames)
     with torch.no_grad():
@@ -176,7 +176,7 @@ def bench_online(engine, graph, frames, ref_frames):
                 ref[k - 10] = time.perf_counter() - t
     ms = 1e3
     return (np.percentile(lat, 50) * ms, np.percentile(lat, 99) * ms,
-            np.percentile(ref, 50) * ms, np.percentile(ref, 99) * ms)
+            np.percentile(ref, 50) * ms, np.percentile(ref, 99) * ms, np.percentile(cpu, 99) * ms)
 
 
 # -- 3, 4: Blender ---------------------------------------------------------------------------------
@@ -222,6 +222,14 @@ def bench_bake(bpy, ext, engine, workdir, frames):
     return total, results[0].timings
 
 
+def load_average():
+    try:
+        import os
+        return ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    except (OSError, AttributeError):
+        return "n/a"
+
+
 # -- report ----------------------------------------------------------------------------------------
 def line(label, value, unit, ref, ref_label, higher_is_better=True, target=None):
     ratio = value / ref if higher_is_better else ref / value
@@ -237,12 +245,13 @@ def run(args):
     quick = args.quick
     log = lambda msg: print(f"[bench] {msg}", flush=True)  # noqa: E731
     with tempfile.TemporaryDirectory(prefix="gaip-bench-") as tmp:
+        log(f"load average before: {load_average()} (figures on a shared machine vary with it)")
         engine, graph, note = load_sides(args.model, tmp, log)
         log(f"weights: {note}")
         log(f"engine: onnxruntime 1 thread, chunk {engine.chunk} + context {engine.context}, batch {engine.batch}")
         off, off_ref = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 3)
         paper = None if quick else paper_width_fps(3600)
-        p50, p99, ref50, ref99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
+        p50, p99, ref50, ref99, cpu99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
         bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
@@ -256,6 +265,8 @@ def run(args):
     print(line("2. online p50, ms/frame", p50, "", ref50, "PyTorch", higher_is_better=False))
     print(line("   online p99, ms/frame", p99, "", ref99, "PyTorch", higher_is_better=False,
                target=f"<= {TARGETS['online_p99_ms']:g} ms"))
+    print(f"{'   (context) online p99 CPU time':<34} {cpu99:>12,.2f} ms/frame: this thread's CPU time, i.e. "
+          f"without the waits for a core (load average {load_average()})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))
     extrap = " (extrapolated from 1 min, --quick)" if quick else ""
     print(f"{'4. 10-minute take baked, s':<34} {res['bake_10min_s']:>12,.2f}{extrap}  (import {parts['import']:.2f}, "
