@@ -7,6 +7,7 @@ nothing it appended); the file is fsynced at least every `fsync_interval` second
 """
 import json
 import os
+import re
 import threading
 import time
 import zlib
@@ -404,6 +405,9 @@ def _read_header(buf, path):
     return header, dt, end + 4
 
 
+_FIELD_TYPE = re.compile(r"[<>|=]?[biuf][1248]")
+
+
 def _check_header_types(header, path):
     """Types of the header values the reader uses (a CRC-valid header can still hold anything; found
     by fuzzing: "fps": null or "sensor_labels": 5 raised TypeError)."""
@@ -417,9 +421,15 @@ def _check_header_types(header, path):
     if isinstance(size, bool) or not isinstance(size, int):
         raise InputError(f"record_size must be an integer, not {size!r}", path=path, field="record_size")
     fields_ = header["record_fields"]
-    if not isinstance(fields_, list) or not all(isinstance(f, list) and len(f) == 3 and isinstance(f[0], str)
-                                               for f in fields_):
-        raise InputError("record_fields must be a list of [name, dtype, shape]", path=path, field="record_fields")
+    if not isinstance(fields_, list) or not all(
+            isinstance(f, list) and len(f) == 3 and isinstance(f[0], str) and isinstance(f[1], str)
+            and _FIELD_TYPE.fullmatch(f[1]) and isinstance(f[2], list)
+            and all(isinstance(d, int) and not isinstance(d, bool) and 0 <= d <= 1 << 16 for d in f[2])
+            for f in fields_):
+        # plain numeric fields only: numpy parses other dtype strings itself (found by fuzzing: a comma
+        # string made numpy's parser raise SyntaxError)
+        raise InputError("record_fields must be a list of [name, numeric dtype, shape]", path=path,
+                         field="record_fields")
     for key in ("calibration", "metadata"):
         if header.get(key) is not None and not isinstance(header[key], dict):
             raise InputError(f"{key} must be a JSON object or null", path=path, field=key)

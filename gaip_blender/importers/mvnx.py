@@ -79,6 +79,8 @@ def parse_mvnx(path):
         raise InputError(f"not well-formed XML ({exc})", path=path, line=line) from None
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    except LookupError as exc:  # the XML declaration names an unknown encoding (found by fuzzing)
+        raise InputError(f"not readable XML ({exc})", path=path) from None
     if fps is None:
         raise InputError("no subject frameRate", path=path, field="frameRate")
     try:
