@@ -37,7 +37,8 @@ build: $(STAMP)
 demo: build
 	$(PY) scripts/demo.py --dist dist --out out/demo.blend
 
-test: $(STAMP)
+# The suite includes the Blender 4.2 LTS checks, so `make test` also prepares $(VENV42).
+test: $(STAMP) venv42
 	$(PY) -m pytest
 
 clean:
