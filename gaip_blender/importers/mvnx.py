@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..rotations import orthonormalize, quat_to_matrix
+from ..skeleton import IMU_NAMES
 from .recording import ImuRecording
 from .sensor_map import map_sensors
 
@@ -65,7 +66,11 @@ def parse_mvnx(path):
                         raise InputError("frame has no sensorOrientation/sensorFreeAcceleration: export the "
                                          "MVNX with sensor data enabled", path=path, frame=frame_no)
                     g, s = len(segments), len(sensors)
-                    times.append(float(elem.get("time", frame_no)))
+                    try:
+                        times.append(float(elem.get("time", frame_no)))
+                    except ValueError:  # found by fuzzing
+                        raise InputError(f"frame time {elem.get('time')!r} is not a number", path=path,
+                                         frame=frame_no, field="time") from None
                     seg_q.append(_floats(parts.get("orientation"), 4 * g, path, frame_no, "orientation"))
                     sen_q.append(_floats(parts["sensorOrientation"], 4 * s, path, frame_no, "sensorOrientation"))
                     sen_a.append(_floats(parts["sensorFreeAcceleration"], 3 * s, path, frame_no,
@@ -118,7 +123,14 @@ def load_mvnx(path, sensor_map=None):
     if all(lab in seg_of for lab in labels) and raw["seg_quat"].shape[1]:
         r_seg = quat_to_matrix(raw["seg_quat"][:, [seg_of[lab] for lab in labels]])
         n = min(CALIBRATION_FRAMES, len(r_sensor))
-        r_off = orthonormalize((np.swapaxes(r_sensor[:n], -1, -2) @ r_seg[:n]).mean(axis=0))
+        with np.errstate(invalid="ignore", over="ignore"):
+            rel = np.swapaxes(r_sensor[:n], -1, -2) @ r_seg[:n]
+        ok = np.isfinite(rel).all(axis=(-1, -2))  # NaN/inf orientations would stop the SVD (found by fuzzing)
+        if not ok.any(axis=0).all():
+            slot = IMU_NAMES[int(np.flatnonzero(~ok.any(axis=0))[0])]
+            raise InputError(f"no finite sensor and segment orientation in the first {n} frames to calibrate "
+                             f"with", path=path, field=slot)
+        r_off = orthonormalize(np.where(ok[..., None, None], rel, 0.0).sum(axis=0) / ok.sum(axis=0)[:, None, None])
         ori = zup_rot_to_smpl(r_sensor @ r_off)
         notes.append(f"calibrated with the sensor-to-segment offsets of the first {n} frames")
     else:
