@@ -1,10 +1,14 @@
 """Inference engine: runs the verified ONNX model with onnxruntime (no torch), offline or online.
 
-Offline: the whole take through the bidirectional graph. Takes longer than one chunk window are cut into
-windows of `chunk + 2 * context` frames that overlap by `context` frames each side; only each window's
-core `chunk` frames are kept, so every kept frame sees at least `context` frames of real context on both
-sides (or the true end of the take). All windows have the same length and run `batch` at a time:
-memory stays bounded and batching keeps throughput up.
+Offline: the whole take through the bidirectional graph. A take of up to `chunk + 2 * context` frames
+is one window. A longer one is cut into n = ceil(frames / chunk) windows of one common length, core
+(= ceil(frames / n) <= chunk) + 2 * context frames, that overlap by `context` frames each side; only each
+window's core frames are kept, so every kept frame sees at least `context` frames of real context on
+both sides (or the true end of the take), and the redundant work stays 2 * context / core. Windows run
+`batch` at a time: memory stays bounded (batch * window frames per call) and a batch of >= 2 runs the
+GRUs faster per frame than one long sequence. Settings: the model card's `inference` block, else the
+defaults here, which keep the shipped model's chunked result within 0.01-0.02 deg mean joint angle of
+the whole-take result (the trained GRUs remember ~100 frames; `python -m gaip_blender.engine_check`).
 Online: the protocol in online_protocol (26-frame window, output at index 20), either over a whole take
 (`solve_online`, windows batched) or live (`stream()`, one session.run per pushed frame).
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.
@@ -18,9 +22,9 @@ from .errors import InputError
 from .model_card import verify_model
 from .sample_fill import SampleHolder, fill_invalid
 
-DEFAULT_CHUNK = 448
-DEFAULT_CONTEXT = 32
-DEFAULT_BATCH = 16
+DEFAULT_CHUNK = 2048
+DEFAULT_CONTEXT = 128
+DEFAULT_BATCH = 4
 ONLINE_BATCH = 256
 
 
@@ -32,17 +36,18 @@ class Solution:
 
 
 def chunk_plan(num_frames, chunk, context):
-    """List of (window_start, core_start, core_stop) with windows of equal length chunk + 2 * context.
-
-    A take that fits one window is one window of its own length.
-    """
-    width = chunk + 2 * context
-    if num_frames <= width:
+    """List of (window_start, core_start, core_stop): windows of one length, core + 2 * context, whose
+    cores (at most `chunk` frames, as equal as possible) tile the take. A take that fits one window
+    (num_frames <= chunk + 2 * context) is one window of its own length."""
+    if num_frames <= chunk + 2 * context:
         return [(0, 0, num_frames)]
+    count = -(-num_frames // chunk)
+    core = -(-num_frames // count)
+    width = core + 2 * context
     plan = []
-    for core in range(0, num_frames, chunk):
-        start = min(max(core - context, 0), num_frames - width)
-        plan.append((start, core, min(core + chunk, num_frames)))
+    for c0 in range(0, num_frames, core):
+        start = min(max(c0 - context, 0), num_frames - width)
+        plan.append((start, c0, min(c0 + core, num_frames)))
     return plan
 
 
@@ -107,7 +112,7 @@ class Engine:
         if len(plan) == 1:
             pose, joints = self.run_windows(ori[None], acc[None])
             return pose[0], (joints[0] if joints is not None else None)
-        width = self.chunk + 2 * self.context
+        width = plan[0][2] - plan[0][1] + 2 * self.context
         pose, joints = self._alloc(num)
         offsets = np.arange(width)
         for b in range(0, len(plan), self.batch):

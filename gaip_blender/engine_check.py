@@ -4,15 +4,17 @@
 
 Offline: frames/s of the whole take in one run and of the chunked, batched path, and the mean joint
 angle (degrees) between the chunked and the whole-take result for each overlap (`context`); the
-engine's default must stay under 0.1 deg. Online: per-push latency p50/p99 of Engine.stream().
-Input: an IMU file (any importer format), else a smooth synthetic six-sensor take.
+engine's own setting (the card's `inference` block, else the engine defaults) must stay under 0.1 deg.
+Online: per-push latency p50/p99 of Engine.stream().
+Input: an IMU file (any importer format), --example (the example take played forwards and backwards,
+the bench's input), else a smooth synthetic six-sensor take.
 """
 import argparse
 import time
 
 import numpy as np
 
-from .engine import DEFAULT_CHUNK, DEFAULT_CONTEXT, Engine
+from .engine import Engine, chunk_plan
 from .rotations import axis_angle_to_matrix, geodesic_angle
 
 
@@ -37,7 +39,8 @@ def main(argv=None):
     p.add_argument("model", nargs="?", default=None, help="model .onnx (default models/gaip.onnx)")
     p.add_argument("--take", default=None, help="IMU file to run (default: synthetic)")
     p.add_argument("--frames", type=int, default=7200, help="synthetic take length (default 7200 = 2 min)")
-    p.add_argument("--contexts", default="8,16,32,64", help="overlaps to compare")
+    p.add_argument("--example", action="store_true", help="the example take ping-ponged (bench input)")
+    p.add_argument("--contexts", default="32,64,128", help="overlaps to compare")
     p.add_argument("--pushes", type=int, default=1000, help="online pushes to time")
     args = p.parse_args(argv)
     if args.take:
@@ -45,20 +48,27 @@ def main(argv=None):
 
         rec = load_imu_file(args.take)
         ori, acc = rec.require_calibrated(), rec.acc
+    elif args.example:
+        from .commands.bench import motion_frames
+        ori, acc = motion_frames(args.frames)
     else:
         ori, acc = synthetic_take(args.frames)
     whole_engine = Engine(args.model, chunk=len(ori) + 1)
+    tuned = Engine(args.model)
     print(f"model {whole_engine.card.get('name')} {whole_engine.card.get('version')}: verified; "
           f"{len(ori)} frames, 1 thread")
     whole, dt = _timed(whole_engine.solve_offline, ori, acc)
     print(f"offline whole take      : {len(ori) / dt:8.0f} frames/s")
-    for ctx in sorted({int(c) for c in args.contexts.split(",")} | {DEFAULT_CONTEXT}):
-        eng = Engine(args.model, chunk=DEFAULT_CHUNK, context=ctx)
+    source = "model card" if whole_engine.card.get("inference") else "engine defaults"
+    for ctx in sorted({int(c) for c in args.contexts.split(",")} | {tuned.context}):
+        eng = Engine(args.model, chunk=tuned.chunk, context=ctx, batch=tuned.batch)
+        eng.solve_offline(ori[:600], acc[:600])
         chunked, dt = _timed(eng.solve_offline, ori, acc)
         err = float(np.degrees(geodesic_angle(chunked, whole)).mean())
-        mark = " (default)" if ctx == DEFAULT_CONTEXT else ""
-        print(f"offline chunk {DEFAULT_CHUNK} ctx {ctx:3d}: {len(ori) / dt:8.0f} frames/s, "
-              f"mean angle vs whole {err:.4f} deg{mark}")
+        mark = f" (the engine's, from the {source})" if ctx == tuned.context else ""
+        windows = len(chunk_plan(len(ori), tuned.chunk, ctx))
+        print(f"offline chunk {tuned.chunk} ctx {ctx:3d} batch {tuned.batch} ({windows} windows): "
+              f"{len(ori) / dt:8.0f} frames/s, mean angle vs whole {err:.4f} deg{mark}")
     stream = whole_engine.stream()
     times = []
     for t in range(min(args.pushes, len(ori))):

@@ -1,7 +1,11 @@
 """Export a trained checkpoint to ONNX and write its model card.
 
     python -m models.export --checkpoint runs/cpu/best.pt --out models/gaip.onnx
-                            [--card models/gaip.json] [--cache DIR] [--no-metrics]
+                            [--card models/gaip.json] [--cache DIR] [--no-metrics] [--torch-graph]
+
+A GRU cascade (the GAIP model) is written as the lean graph of models/lean_graph.py (same function and
+weights, ~80 instead of ~240 nodes: about 1.7x faster online); --torch-graph, or any other
+architecture, uses torch.onnx.export of models/graph.InferenceGraph.
 
 The card (models/gaip.json) holds the I/O spec, the training data manifest (minutes, subjects,
 licences), the training command/config/commit, validation metrics offline and online (computed with
@@ -56,9 +60,16 @@ def load_checkpoint(path):
     return InferenceGraph(model).eval(), st
 
 
-def export_onnx(graph, out_path):
+def export_onnx(graph, out_path, lean=False):
+    """Write graph (an InferenceGraph) to out_path; lean=True: models/lean_graph.py when it supports the
+    regressor. Returns the path."""
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
+    from . import lean_graph
+    if lean and lean_graph.supports(graph.regressor):
+        import onnx
+        onnx.save(lean_graph.build_model(graph.regressor, OPSET), str(out_path))
+        return out_path
     ori = torch.eye(3).expand(2, 30, 6, 3, 3).contiguous()
     acc = torch.zeros(2, 30, 6, 3)
     dyn = {0: "B", 1: "T"}
@@ -118,6 +129,8 @@ def main(argv=None):
     ap.add_argument("--card-only", action="store_true",
                     help="keep the existing --out file (no re-export): check its parity with the "
                          "checkpoint and rewrite its card")
+    ap.add_argument("--torch-graph", action="store_true",
+                    help="export with torch.onnx.export instead of the lean graph (models/lean_graph.py)")
     args = ap.parse_args(argv)
 
     from gaip_blender.model_card import write_card
@@ -128,11 +141,15 @@ def main(argv=None):
         if not out.is_file():
             raise SystemExit(f"{out}: no exported model to write a card for")
     else:
-        out = export_onnx(graph, args.out)
+        out = export_onnx(graph, args.out, lean=not args.torch_graph)
+    import onnx
+    producer = onnx.load(str(out), load_external_data=False).producer_name
     sess = ort_session(out)
     rng = np.random.default_rng(0)
     par = {"random": parity(graph, sess, *random_inputs(rng, 2, 64)),
            "random_batch1": parity(graph, sess, *random_inputs(rng, 1, 26))}
+    if max(par.values()) > 1e-4:
+        raise SystemExit(f"{out} does not reproduce {args.checkpoint}: parity {par} (max abs diff > 1e-4)")
     card_path = Path(args.card) if args.card else out.with_suffix(".json")
     run_json = Path(args.checkpoint).parent / "run.json"
     run = json.loads(run_json.read_text()) if run_json.exists() else {}
@@ -148,7 +165,8 @@ def main(argv=None):
                      "wall_time_min": round(st["elapsed_s"] / 60, 1), "checkpoint": str(args.checkpoint),
                      "torch": torch.__version__, "threads": cfg.get("threads")},
         "export": {"command": "python -m models.export " + " ".join(argv if argv is not None else sys.argv[1:]),
-                   "parity_max_abs_diff": par},
+                   "parity_max_abs_diff": par,
+                   "graph": "models/lean_graph.py" if producer == "models.lean_graph" else "torch.onnx.export"},
     }
     if args.card_only and card_path.is_file():      # keep the record of the command that wrote the .onnx
         old = json.loads(card_path.read_text()).get("export", {})

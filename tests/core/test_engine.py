@@ -96,15 +96,20 @@ def test_card_version_and_keys_checked(model_copy):
 def test_chunk_plan_covers_every_frame_once_with_context():
     for num in (1, 100, 511, 512, 513, 1000, 4097):
         plan = chunk_plan(num, 448, 32)
+        if num <= 448 + 64:
+            assert plan == [(0, 0, num)]        # fits one window: the whole take
+            continue
+        width = plan[0][2] - plan[0][1] + 64   # one window length for the whole plan (batched)
         cover = np.zeros(num, int)
         for start, c0, c1 in plan:
             cover[c0:c1] += 1
-            width = c1 - c0 if len(plan) == 1 else 512
-            assert 0 <= start and start + width <= num
+            assert 0 <= start and start + width <= num and c1 - c0 <= 448
             # at least `context` real frames each side, unless the take ends there
             assert c0 - start >= 32 or start == 0
             assert start + width - c1 >= 32 or start + width == num
         assert (cover == 1).all()
+    # cores as equal as possible: 1000 frames in chunks of <= 448 are 3 cores of 334/334/332 frames
+    assert [c1 - c0 for _, c0, c1 in chunk_plan(1000, 448, 32)] == [334, 334, 332]
 
 
 def test_chunked_offline_matches_whole_take(tiny_model):
@@ -216,3 +221,17 @@ def test_shipped_model_loads_and_verifies():
     ori, acc = random_take(64)
     pose = eng.solve_offline(ori, acc)
     assert pose.shape == (64, 24, 3, 3) and np.isfinite(pose).all()
+
+
+@pytest.mark.skipif(not (REPO / "models" / "gaip.onnx").exists(), reason="models/gaip.onnx not shipped yet")
+def test_shipped_model_chunked_offline_within_a_tenth_of_a_degree():
+    """The trained GRUs remember far back: the engine's chunk settings (card or defaults) must keep the
+    chunked result of a long take within 0.1 deg mean joint angle of the whole-take result."""
+    from gaip_blender.commands.bench import motion_frames
+    eng = Engine()
+    num = 2 * (eng.chunk + 2 * eng.context) + 301
+    ori, acc = motion_frames(num)
+    assert len(chunk_plan(num, eng.chunk, eng.context)) >= 3
+    whole = Engine(chunk=num).solve_offline(ori, acc)
+    err = mean_angle_deg(eng.solve_offline(ori, acc), whole)
+    assert err < 0.1, err

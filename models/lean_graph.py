@@ -1,0 +1,235 @@
+"""The inference graph of a GRU cascade written directly as a small ONNX graph (same function as
+models/graph.InferenceGraph, same weights, about a third of the nodes).
+
+Why: at the online width (one 26-frame window) onnxruntime's cost is per node, not per FLOP. The
+torch export carries ~240 nodes after onnxruntime's own optimisation, most of them shape plumbing for
+dynamic B and T (Shape/Gather/Unsqueeze/Concat -> Reshape). Here every reshape uses a constant shape
+with 0 ("copy this axis"), the GRUs run time-major between one transpose in and one out, and every
+chain of linear maps is folded into one MatMul:
+  - the normalisation is computed as u = R_root^T a_i, R_root^T R_i and R_root (81 numbers a frame);
+    each stage's input (s-GC of its branches, the previous stage's mid/out head, the Linear before
+    the ReLU) is affine in [features, previous stage's GRU output, previous stage's ReLU output], so
+    it is one MatMul + Add, its matrix read off the float64 torch modules (affine_map);
+  - FK positions are linear in the 15 rotation matrices: one MatMul, then the root rotation.
+The 6D -> matrix step, local rotations and ignored-joint identities are as in models/fk_torch.py.
+Parity with the torch graph is checked by models.export (and tests/core/test_model_lean_graph.py).
+"""
+import copy
+
+import numpy as np
+import torch
+
+from gaip_blender import skeleton as S
+
+from .fk_torch import positions, trunk_to_full_global
+
+FEATURES = 81  # u (6x3) | R_root^T R_i (6x9, node 5 unused) | R_root (9)
+EPS = 1e-8     # fk_torch._normalize
+
+
+def supports(regressor):
+    from .regressor import CascadeRegressor
+    return isinstance(regressor, CascadeRegressor) and all(
+        isinstance(s.rnn, torch.nn.GRU) and s.rnn.bidirectional and s.rnn.batch_first
+        for s in (regressor.r_l, regressor.r_a, regressor.r_p))
+
+
+# -- affine maps read off the torch modules ------------------------------------------------------
+def affine_map(fn, dims):
+    """fn(*parts) -> (N, out) is affine in the concatenated parts (each (N, d)); returns W (sum d, out),
+    b (out,) in float64 such that fn(x) = x @ W + b."""
+    total = sum(dims)
+    basis = torch.cat([torch.zeros(1, total, dtype=torch.float64), torch.eye(total, dtype=torch.float64)])
+    parts = torch.split(basis, list(dims), dim=1)
+    with torch.no_grad():
+        out = fn(*parts)
+    b = out[0]
+    return (out[1:] - b).numpy(), b.numpy()
+
+
+def _feat_from_x(x, acc_scale):
+    """Our 81 features -> the regressor's (N, 6, 12) normalised features (models/normalisation.py)."""
+    n = x.shape[0]
+    u = x[:, :18].reshape(n, 6, 3)
+    rel = x[:, 18:72].reshape(n, 6, 9)
+    root = x[:, 72:81]
+    acc = torch.cat([u[:, :5] - u[:, 5:6], u[:, 5:6]], dim=1) * acc_scale
+    rot = torch.cat([rel[:, :5], root[:, None]], dim=1)
+    return torch.cat([acc, rot], dim=-1)
+
+
+def _stage_pre(stage, *branches):
+    """Pre-activation of a Stage's input Linear (dropout is the identity in eval)."""
+    b, t = branches[0].shape[:2]
+    flat = [m(x).reshape(b, t, -1) for m, x in zip(stage.sgc, branches)]
+    return stage.inp(torch.cat(flat, dim=-1))
+
+
+def _stage_head(stage, r, h):
+    return stage.out(stage.mid(r) + h)
+
+
+def folded_maps(regressor):
+    """Affine maps (W, b) float64: 'l' x -> pre_l; 'a' [x, r_l, h_l] -> pre_a; 'p' [x, r_a, h_a] -> pre_p;
+    'rot' [r_p, h_p] -> rot6d (90)."""
+    reg = copy.deepcopy(regressor).double().eval()
+    hid = reg.r_l.rnn.hidden_size
+    s = reg.acc_scale
+
+    def pre_l(x):
+        return _stage_pre(reg.r_l, _feat_from_x(x, s)[None])[0]
+
+    def pre_a(x, r, h):
+        feat = _feat_from_x(x, s)[None]
+        leaf = _stage_head(reg.r_l, r[None], h[None]).reshape(1, -1, 5, 3)
+        leaf6 = torch.cat([leaf, torch.zeros_like(leaf[..., :1, :])], dim=-2)
+        return _stage_pre(reg.r_a, torch.cat([feat, leaf6], dim=-1))[0]
+
+    def pre_p(x, r, h):
+        feat = _feat_from_x(x, s)[None]
+        pos = _stage_head(reg.r_a, r[None], h[None]).reshape(1, -1, 23, 3)
+        pos24 = torch.cat([torch.zeros_like(pos[..., :1, :]), pos], dim=-2)
+        return _stage_pre(reg.r_p, torch.matmul(reg.scatter, feat), pos24)[0]
+
+    def rot(r, h):
+        return _stage_head(reg.r_p, r[None], h[None])[0]
+
+    return {"l": affine_map(pre_l, [FEATURES]),
+            "a": affine_map(pre_a, [FEATURES, 2 * hid, hid]),
+            "p": affine_map(pre_p, [FEATURES, 2 * hid, hid]),
+            "rot": affine_map(rot, [2 * hid, hid])}
+
+
+def fk_map():
+    """(135, 72) K, (72,) c: joint positions (24x3, root-relative, root-oriented) = Mt_flat @ K + c, where
+    Mt_flat holds the 15 reduced-joint root-relative rotations transposed (columns as rows)."""
+    def fn(mt):
+        g = mt.reshape(-1, 15, 3, 3).transpose(-1, -2)
+        return positions(trunk_to_full_global(g)).reshape(-1, 72)
+    return affine_map(fn, [135])     # fk_torch casts its offsets to the input's dtype (float64)
+
+
+def gru_weights(gru, layer):
+    """torch GRU layer -> ONNX W (2,3H,in), R (2,3H,H), B (2,6H): gates r,z,n -> z,r,h."""
+    hid = gru.hidden_size
+    order = np.concatenate([np.arange(hid, 2 * hid), np.arange(hid), np.arange(2 * hid, 3 * hid)])
+    w, r, b = [], [], []
+    for sfx in ("", "_reverse"):
+        p = {k: getattr(gru, f"{k}_l{layer}{sfx}").detach().double().numpy()
+             for k in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")}
+        w.append(p["weight_ih"][order])
+        r.append(p["weight_hh"][order])
+        b.append(np.concatenate([p["bias_ih"][order], p["bias_hh"][order]]))
+    return np.stack(w), np.stack(r), np.stack(b)
+
+
+# -- the ONNX graph ------------------------------------------------------------------------------
+class _Builder:
+    def __init__(self):
+        self.nodes, self.inits, self._n = [], [], 0
+
+    def const(self, value, dtype=np.float32, name=None):
+        from onnx import numpy_helper
+        self._n += 1
+        name = name or f"c{self._n}"
+        self.inits.append(numpy_helper.from_array(np.asarray(value, dtype=dtype), name))
+        return name
+
+    def ints(self, *v):
+        return self.const(list(v), np.int64)
+
+    def op(self, op_type, *inputs, outputs=1, **attrs):
+        from onnx import helper
+        self._n += 1
+        outs = [f"{op_type.lower()}{self._n}_{k}" for k in range(outputs)] if isinstance(outputs, int) else outputs
+        self.nodes.append(helper.make_node(op_type, list(inputs), outs, name=f"n{self._n}_{op_type}", **attrs))
+        return outs[0] if len(outs) == 1 else outs
+
+
+def _gru_layer(g, x, gru, layer):
+    w, r, b = gru_weights(gru, layer)
+    y = g.op("GRU", x, g.const(w), g.const(r), g.const(b), hidden_size=gru.hidden_size,
+             direction="bidirectional", linear_before_reset=1)              # (T, 2, B, H)
+    return g.op("Reshape", g.op("Transpose", y, perm=[0, 2, 1, 3]), g.ints(0, 0, -1))  # (T, B, 2H)
+
+
+def _dense(g, x, wb, relu=False):
+    w, b = wb
+    y = g.op("Add", g.op("MatMul", x, g.const(w)), g.const(b))
+    return g.op("Relu", y) if relu else y
+
+
+def _normalize(g, v, axes):
+    norm = g.op("Sqrt", g.op("ReduceSum", g.op("Mul", v, v), axes, keepdims=1))
+    return g.op("Div", v, g.op("Max", norm, g.const(EPS)))
+
+
+def _parent_slots():
+    """For each reduced joint: slot (0..14) of its parent among the reduced joints, or -1 if the
+    parent is the root (then its local rotation is its root-relative global one)."""
+    red = list(S.REDUCED_JOINTS)
+    out = []
+    for j in red:
+        p = int(S.PARENTS[j])
+        while p != 0 and p not in red:
+            p = int(S.PARENTS[p])
+        out.append(-1 if p == 0 else red.index(p))
+    return out
+
+
+def build_model(regressor, opset):
+    """onnx.ModelProto with inputs ori, acc and outputs pose, joints (models/export.IO_SPEC)."""
+    from onnx import TensorProto, helper
+    maps = folded_maps(regressor)
+    g = _Builder()
+    # features (B, T, 81)
+    root = g.op("Slice", "ori", g.ints(5), g.ints(6), g.ints(2))                  # (B,T,1,3,3)
+    root_t = g.op("Transpose", root, perm=[0, 1, 2, 4, 3])
+    rel = g.op("MatMul", root_t, "ori")                                            # R^T R_i
+    u = g.op("MatMul", g.op("Reshape", "acc", g.ints(0, 0, 6, 1, 3)), root)       # (R^T a_i)^T
+    x = g.op("Concat", g.op("Reshape", u, g.ints(0, 0, 18)), g.op("Reshape", rel, g.ints(0, 0, 54)),
+             g.op("Reshape", root, g.ints(0, 0, 9)), axis=2)
+    x = g.op("Transpose", x, perm=[1, 0, 2])                                       # time-major
+    # the three stages
+    h = _dense(g, x, maps["l"], relu=True)
+    r = _gru_layer(g, _gru_layer(g, h, regressor.r_l.rnn, 0), regressor.r_l.rnn, 1)
+    for key, stage in (("a", regressor.r_a), ("p", regressor.r_p)):
+        h = _dense(g, g.op("Concat", x, r, h, axis=2), maps[key], relu=True)
+        r = _gru_layer(g, _gru_layer(g, h, stage.rnn, 0), stage.rnn, 1)
+    d6 = _dense(g, g.op("Concat", r, h, axis=2), maps["rot"])                      # (T,B,90)
+    d6 = g.op("Reshape", g.op("Transpose", d6, perm=[1, 0, 2]), g.ints(0, 0, 15, 6))
+    # 6D -> matrix (Gram-Schmidt, fk_torch.sixd_to_matrix)
+    last = g.ints(-1)
+    a1, a2 = g.op("Split", d6, g.ints(3, 3), axis=3, outputs=2)
+    b1 = _normalize(g, a1, last)
+    dot = g.op("ReduceSum", g.op("Mul", b1, a2), last, keepdims=1)
+    b2 = _normalize(g, g.op("Sub", a2, g.op("Mul", dot, b1)), last)
+    c = g.op("Concat", b1, b2, axis=3)
+    prod = g.op("Mul", g.op("Gather", c, g.ints(1, 2, 0, 2, 0, 1), axis=3),
+                g.op("Gather", c, g.ints(5, 3, 4, 4, 5, 3), axis=3))
+    b3 = g.op("MatMul", prod, g.const(np.concatenate([np.eye(3), -np.eye(3)])))   # b1 x b2
+    mt9 = g.op("Concat", c, b3, axis=3)                                            # (B,T,15,9) = G^T
+    mt = g.op("Reshape", mt9, g.ints(0, 0, 15, 3, 3))
+    glob = g.op("Transpose", mt, perm=[0, 1, 2, 4, 3])
+    # local rotations; ignored joints exactly identity; root = pelvis sensor
+    slots = _parent_slots()
+    local = g.op("MatMul", g.op("Gather", mt, g.ints(*[max(s, 0) for s in slots]), axis=2), glob)
+    red = list(S.REDUCED_JOINTS)
+    pick = [0 if j == 0 or j not in red else (1 if slots[red.index(j)] < 0 else 16) + red.index(j)
+            for j in range(24)]
+    sel = g.op("Gather", g.op("Concat", root, glob, local, axis=2), g.ints(*pick), axis=2)
+    ignored = np.zeros((24, 1, 1), bool)
+    ignored[[j for j in S.IGNORED_JOINTS if j != 0]] = True
+    g.op("Where", g.const(ignored, np.bool_), g.const(np.eye(3)), sel, outputs=["pose"])
+    # joints: FK positions (linear in G), then the root rotation
+    pos = g.op("Reshape", _dense(g, g.op("Reshape", mt9, g.ints(0, 0, 135)), fk_map()), g.ints(0, 0, 24, 3))
+    g.op("MatMul", pos, g.op("Reshape", root_t, g.ints(0, 0, 3, 3)), outputs=["joints"])
+
+    def io(name, *dims):
+        return helper.make_tensor_value_info(name, TensorProto.FLOAT, ["B", "T", *dims])
+    graph = helper.make_graph(g.nodes, "gaip_lean", [io("ori", 6, 3, 3), io("acc", 6, 3)],
+                              [io("pose", 24, 3, 3), io("joints", 24, 3)], initializer=g.inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)],
+                              producer_name="models.lean_graph")
+    model.ir_version = 8
+    return model
