@@ -107,7 +107,11 @@ def _simulator_main(conn, cfg):
         def _spoil(self, data):
             out = super()._spoil(data)
             if len(out) == len(data):
-                self.corrupted += 1
+                k = next(i for i in range(len(data)) if data[i] != out[i])
+                # a WitMotion sample is 0x51 acc, 0x52 gyro, [0x53 angles], 0x59 quat frames of 11 bytes:
+                # a corrupted gyro or angle frame costs nothing, the acc or quat frame costs the sample
+                if self.protocol != "witmotion" or k < 11 or k >= len(data) - 11:
+                    self.corrupted += 1
             return out
 
         def unplug(self, port):
