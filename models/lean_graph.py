@@ -1,18 +1,21 @@
 """The inference graph of a GRU cascade written directly as a small ONNX graph (same function as
 models/graph.InferenceGraph, same weights, about a third of the nodes).
 
-Why: at the online width (one 26-frame window) onnxruntime's cost is per node, not per FLOP. The
-torch export carries ~240 nodes after onnxruntime's own optimisation, most of them shape plumbing for
-dynamic B and T (Shape/Gather/Unsqueeze/Concat -> Reshape). Here every reshape uses a constant shape
-with 0 ("copy this axis"), the GRUs run time-major between one transpose in and one out, and every
-chain of linear maps is folded into one MatMul:
-  - the normalisation is computed as u = R_root^T a_i, R_root^T R_i and R_root (81 numbers a frame);
-    each stage's input (s-GC of its branches, the previous stage's mid/out head, the Linear before
-    the ReLU) is affine in [features, previous stage's GRU output, previous stage's ReLU output], so
-    it is one MatMul + Add, its matrix read off the float64 torch modules (affine_map);
-  - FK positions are linear in the 15 rotation matrices: one MatMul, then the root rotation.
-The 6D -> matrix step, local rotations and ignored-joint identities are as in models/fk_torch.py.
-Parity with the torch graph is checked by models.export (and tests/core/test_model_lean_graph.py).
+Why: onnxruntime's cost outside the GRUs is per node and per item, not per FLOP. The torch export
+carries ~240 nodes after onnxruntime's own optimisation, most of them shape plumbing for dynamic B and
+T (Shape/Gather/Unsqueeze/Concat -> Reshape), and batched 3x3 MatMuls that run one small matrix at a
+time. Here every reshape uses a constant shape with 0 ("copy this axis"), the GRUs run time-major
+between one transpose in and one out, and every chain of linear maps is folded into one MatMul:
+  - the normalisation is one 3x3 @ 3x24 MatMul a frame, R_root^T [R_0..R_5 | a_0..a_5], plus R_root
+    (81 numbers); each stage's input (s-GC of its branches, the previous stage's mid/out head, the
+    Linear before the ReLU) is affine in [features, previous stage's GRU output, previous stage's
+    ReLU output], so it is one MatMul + Add, its matrix read off the float64 torch modules (affine_map);
+  - the per-joint products (cross product, parent^T @ global) are large GEMMs with 0/1 selection
+    matrices; a 16th rotation slot with zero weights and the identity's 6D as bias is exactly the
+    identity after Gram-Schmidt and stands in for the root parent and the ignored joints;
+  - FK positions are linear in the rotation matrices: one MatMul, then the root rotation.
+The 6D -> matrix step follows models/fk_torch.py. Parity with the torch graph is checked by
+models.export (> 1e-4 fails the export) and tests/core/test_model_lean_graph.py.
 """
 import copy
 
@@ -23,8 +26,10 @@ from gaip_blender import skeleton as S
 
 from .fk_torch import positions, trunk_to_full_global
 
-FEATURES = 81  # u (6x3) | R_root^T R_i (6x9, node 5 unused) | R_root (9)
+FEATURES = 81  # R_root^T [R_0..R_5 | a_0..a_5] (3x24: node 5's R^T R unused) | R_root (9)
+SLOTS = 16     # the 15 reduced joints + a constant identity rotation (slot 15)
 EPS = 1e-8     # fk_torch._normalize
+IDENTITY_6D = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
 
 
 def supports(regressor):
@@ -50,8 +55,9 @@ def affine_map(fn, dims):
 def _feat_from_x(x, acc_scale):
     """Our 81 features -> the regressor's (N, 6, 12) normalised features (models/normalisation.py)."""
     n = x.shape[0]
-    u = x[:, :18].reshape(n, 6, 3)
-    rel = x[:, 18:72].reshape(n, 6, 9)
+    f = x[:, :72].reshape(n, 3, 24)                                   # [a, i * 3 + b | 18 + i]
+    rel = f[:, :, :18].reshape(n, 3, 6, 3).permute(0, 2, 1, 3).reshape(n, 6, 9)
+    u = f[:, :, 18:].permute(0, 2, 1)                                 # (n, 6, 3): R^T a_i
     root = x[:, 72:81]
     acc = torch.cat([u[:, :5] - u[:, 5:6], u[:, 5:6]], dim=1) * acc_scale
     rot = torch.cat([rel[:, :5], root[:, None]], dim=1)
@@ -91,8 +97,9 @@ def folded_maps(regressor):
         pos24 = torch.cat([torch.zeros_like(pos[..., :1, :]), pos], dim=-2)
         return _stage_pre(reg.r_p, torch.matmul(reg.scatter, feat), pos24)[0]
 
-    def rot(r, h):
-        return _stage_head(reg.r_p, r[None], h[None])[0]
+    def rot(r, h):      # + slot 15: weights 0, bias the 6D of the identity -> exactly I after Gram-Schmidt
+        d6 = _stage_head(reg.r_p, r[None], h[None])[0]
+        return torch.cat([d6, torch.tensor(IDENTITY_6D, dtype=d6.dtype).expand(len(d6), 6)], dim=1)
 
     return {"l": affine_map(pre_l, [FEATURES]),
             "a": affine_map(pre_a, [FEATURES, 2 * hid, hid]),
@@ -101,12 +108,12 @@ def folded_maps(regressor):
 
 
 def fk_map():
-    """(135, 72) K, (72,) c: joint positions (24x3, root-relative, root-oriented) = Mt_flat @ K + c, where
-    Mt_flat holds the 15 reduced-joint root-relative rotations transposed (columns as rows)."""
+    """(144, 72) K, (72,) c: joint positions (24x3, root-relative, root-oriented) = Mt_flat @ K + c, where
+    Mt_flat holds the 16 slots' root-relative rotations transposed (columns as rows; slot 15 unused)."""
     def fn(mt):
-        g = mt.reshape(-1, 15, 3, 3).transpose(-1, -2)
+        g = mt[:, :135].reshape(-1, 15, 3, 3).transpose(-1, -2)
         return positions(trunk_to_full_global(g)).reshape(-1, 72)
-    return affine_map(fn, [135])     # fk_torch casts its offsets to the input's dtype (float64)
+    return affine_map(fn, [SLOTS * 9])     # fk_torch casts its offsets to the input's dtype (float64)
 
 
 def gru_weights(gru, layer):
@@ -164,6 +171,13 @@ def _normalize(g, v, axes):
     return g.op("Div", v, g.op("Max", norm, g.const(EPS)))
 
 
+def _selection(rows, picks):
+    """(rows, len(picks)) 0/1 matrix: x @ it = x[..., picks]."""
+    m = np.zeros((rows, len(picks)))
+    m[picks, np.arange(len(picks))] = 1.0
+    return m
+
+
 def _parent_slots():
     """For each reduced joint: slot (0..14) of its parent among the reduced joints, or -1 if the
     parent is the root (then its local rotation is its root-relative global one)."""
@@ -182,12 +196,12 @@ def build_model(regressor, opset):
     from onnx import TensorProto, helper
     maps = folded_maps(regressor)
     g = _Builder()
-    # features (B, T, 81)
-    root = g.op("Slice", "ori", g.ints(5), g.ints(6), g.ints(2))                  # (B,T,1,3,3)
-    root_t = g.op("Transpose", root, perm=[0, 1, 2, 4, 3])
-    rel = g.op("MatMul", root_t, "ori")                                            # R^T R_i
-    u = g.op("MatMul", g.op("Reshape", "acc", g.ints(0, 0, 6, 1, 3)), root)       # (R^T a_i)^T
-    x = g.op("Concat", g.op("Reshape", u, g.ints(0, 0, 18)), g.op("Reshape", rel, g.ints(0, 0, 54)),
+    # features (B, T, 81): one 3x3 @ 3x24 MatMul a frame (batched tiny MatMuls cost per item)
+    root = g.op("Reshape", g.op("Slice", "ori", g.ints(5), g.ints(6), g.ints(2)), g.ints(0, 0, 3, 3))
+    root_t = g.op("Transpose", root, perm=[0, 1, 3, 2])
+    cols = g.op("Concat", g.op("Reshape", g.op("Transpose", "ori", perm=[0, 1, 3, 2, 4]), g.ints(0, 0, 3, 18)),
+                g.op("Transpose", "acc", perm=[0, 1, 3, 2]), axis=3)               # (B,T,3,24)
+    x = g.op("Concat", g.op("Reshape", g.op("MatMul", root_t, cols), g.ints(0, 0, 72)),
              g.op("Reshape", root, g.ints(0, 0, 9)), axis=2)
     x = g.op("Transpose", x, perm=[1, 0, 2])                                       # time-major
     # the three stages
@@ -197,7 +211,7 @@ def build_model(regressor, opset):
         h = _dense(g, g.op("Concat", x, r, h, axis=2), maps[key], relu=True)
         r = _gru_layer(g, _gru_layer(g, h, stage.rnn, 0), stage.rnn, 1)
     d6 = _dense(g, g.op("Concat", r, h, axis=2), maps["rot"])                      # (T,B,90)
-    d6 = g.op("Reshape", g.op("Transpose", d6, perm=[1, 0, 2]), g.ints(0, 0, 15, 6))
+    d6 = g.op("Reshape", g.op("Transpose", d6, perm=[1, 0, 2]), g.ints(0, 0, SLOTS, 6))
     # 6D -> matrix (Gram-Schmidt, fk_torch.sixd_to_matrix)
     last = g.ints(-1)
     a1, a2 = g.op("Split", d6, g.ints(3, 3), axis=3, outputs=2)
@@ -205,25 +219,30 @@ def build_model(regressor, opset):
     dot = g.op("ReduceSum", g.op("Mul", b1, a2), last, keepdims=1)
     b2 = _normalize(g, g.op("Sub", a2, g.op("Mul", dot, b1)), last)
     c = g.op("Concat", b1, b2, axis=3)
-    prod = g.op("Mul", g.op("Gather", c, g.ints(1, 2, 0, 2, 0, 1), axis=3),
-                g.op("Gather", c, g.ints(5, 3, 4, 4, 5, 3), axis=3))
+    # tiny per-joint products as large GEMMs with 0/1 selection matrices (exact: x * 1 + 0 terms);
+    # onnxruntime runs batched 3x3 MatMuls and last-axis Gathers an item at a time
+    prod = g.op("Mul", g.op("MatMul", c, g.const(_selection(6, [1, 2, 0, 2, 0, 1]))),
+                g.op("MatMul", c, g.const(_selection(6, [5, 3, 4, 4, 5, 3]))))
     b3 = g.op("MatMul", prod, g.const(np.concatenate([np.eye(3), -np.eye(3)])))   # b1 x b2
-    mt9 = g.op("Concat", c, b3, axis=3)                                            # (B,T,15,9) = G^T
-    mt = g.op("Reshape", mt9, g.ints(0, 0, 15, 3, 3))
-    glob = g.op("Transpose", mt, perm=[0, 1, 2, 4, 3])
-    # local rotations; ignored joints exactly identity; root = pelvis sensor
-    slots = _parent_slots()
-    local = g.op("MatMul", g.op("Gather", mt, g.ints(*[max(s, 0) for s in slots]), axis=2), glob)
+    mt9 = g.op("Concat", c, b3, axis=3)          # (B,T,16,9): row c of G^T = column c of G, G[r][c]
+    # local rotations L = P^T G (P the parent's G; the identity slot for the root and for slot 15 itself)
+    parent = g.op("Gather", mt9, g.ints(*[15 if q < 0 else q for q in _parent_slots()], 15), axis=2)
+    ijk = [(i, j, k) for i in range(3) for j in range(3) for k in range(3)]
+    sel_p = _selection(9, [3 * i + k for i, j, k in ijk])       # P^T[i][k] = Mt_parent[3 i + k]
+    sel_g = _selection(9, [3 * j + k for i, j, k in ijk])       # G[k][j] = Mt[3 j + k]
+    sums = np.zeros((27, 9))
+    sums[np.arange(27), [3 * i + j for i, j, k in ijk]] = 1.0
+    local = g.op("MatMul", g.op("Mul", g.op("MatMul", parent, g.const(sel_p)), g.op("MatMul", mt9, g.const(sel_g))),
+                 g.const(sums))                                                  # (B,T,16,9) row-major
+    # pose: root = pelvis sensor, reduced joints their L, ignored joints slot 15 (exactly identity)
     red = list(S.REDUCED_JOINTS)
-    pick = [0 if j == 0 or j not in red else (1 if slots[red.index(j)] < 0 else 16) + red.index(j)
-            for j in range(24)]
-    sel = g.op("Gather", g.op("Concat", root, glob, local, axis=2), g.ints(*pick), axis=2)
-    ignored = np.zeros((24, 1, 1), bool)
-    ignored[[j for j in S.IGNORED_JOINTS if j != 0]] = True
-    g.op("Where", g.const(ignored, np.bool_), g.const(np.eye(3)), sel, outputs=["pose"])
+    pick = [0 if j == 0 else 1 + (red.index(j) if j in red else 15) for j in range(24)]
+    pose9 = g.op("Gather", g.op("Concat", g.op("Reshape", root, g.ints(0, 0, 1, 9)), local, axis=2),
+                 g.ints(*pick), axis=2)
+    g.op("Reshape", pose9, g.ints(0, 0, 24, 3, 3), outputs=["pose"])
     # joints: FK positions (linear in G), then the root rotation
-    pos = g.op("Reshape", _dense(g, g.op("Reshape", mt9, g.ints(0, 0, 135)), fk_map()), g.ints(0, 0, 24, 3))
-    g.op("MatMul", pos, g.op("Reshape", root_t, g.ints(0, 0, 3, 3)), outputs=["joints"])
+    pos = g.op("Reshape", _dense(g, g.op("Reshape", mt9, g.ints(0, 0, SLOTS * 9)), fk_map()), g.ints(0, 0, 24, 3))
+    g.op("MatMul", pos, root_t, outputs=["joints"])
 
     def io(name, *dims):
         return helper.make_tensor_value_info(name, TensorProto.FLOAT, ["B", "T", *dims])
