@@ -3,27 +3,33 @@
 `tick(context)` is a plain function: bpy.app.timers calls it through `timer_callback` (timers never
 fire under the bpy module, so tests call `tick` directly). It never waits on a device or the engine:
 it reads `LiveSession.latest_pose()` (an attribute), applies it if it is new, tells the session when
-(for the arrival -> applied latency) and asks to be called again shortly before the next pose is due:
-poses come at the rig's 60 Hz, so the tick sleeps until ~1 ms before the next one, then polls every
-millisecond (Blender's event loop adds its own idle granularity on top, a few ms).
+(for the arrival -> applied latency) and asks to be called again when the next pose can be due:
+poses come at the rig's 60 Hz, so the tick sleeps until the sample that releases the next pose is
+expected, then polls every 0.5 ms (Blender's event loop adds its own granularity on top).
 """
 import bpy
 
 from . import live_runtime
 
 IDLE_INTERVAL = 0.05     # s, no pose yet / nothing to do
-POLL_INTERVAL = 0.001    # s, when the next pose is due
+POLL_INTERVAL = 0.0005   # s, when the next pose is due
 REDRAW_INTERVAL = 0.1    # s, how often the sidebar is redrawn (status rows, countdown)
 
 
-def next_interval(last_ready, now, period):
-    """Seconds until the tick should run again, given when the last pose was ready."""
-    if last_ready is None:
+def next_interval(last_pose, now, period):
+    """Seconds until the tick should run again, given the last LivePose.
+
+    The next pose cannot be ready before the sample that releases it arrives, about one period after
+    the one that released the last pose (arrivals follow the sensors' clock; when the engine is
+    done varies more), so the tick sleeps until then and polls every millisecond after it.
+    """
+    if last_pose is None:
         return IDLE_INTERVAL
-    due = last_ready + period - now
-    if due > 2 * POLL_INTERVAL:
-        return min(due - POLL_INTERVAL, IDLE_INTERVAL)
-    if due < -period:          # poses stopped coming (no calibration, sensors gone): relax
+    base = last_pose.t_arrival if last_pose.t_arrival == last_pose.t_arrival else last_pose.t_ready
+    due = base + period - now
+    if due > POLL_INTERVAL:
+        return min(due, IDLE_INTERVAL)
+    if due < -2 * period:      # poses stopped coming (no calibration, sensors gone): relax
         return min(IDLE_INTERVAL, 0.25 * period)
     return POLL_INTERVAL
 
@@ -54,7 +60,7 @@ def tick(context=None):
         if st["phase"] in ("done", "failed", "cancelled"):
             rt.message = "\n".join([st["instruction"]] + st["problems"]) if st["failed"] else st["instruction"]
         _redraw(context)
-    return next_interval(None if rt.last_pose is None else rt.last_pose.t_ready, sess.clock(), 1.0 / sess.fps)
+    return next_interval(rt.last_pose, sess.clock(), 1.0 / sess.fps)
 
 
 def _redraw(context):
