@@ -24,6 +24,24 @@ ROT_TOL = 0.05
 _EYE = np.eye(3)
 
 
+def _not_rotation(ori):
+    """(...,) bool: |R^T R - I| > ROT_TOL anywhere, or det(R) < 0."""
+    if ori.size <= 6 * 9:  # one frame (the live path): two numpy calls are cheapest
+        dev = np.swapaxes(ori, -1, -2) @ ori
+        dev -= _EYE
+        return (np.abs(dev).max(axis=(-1, -2)) > ROT_TOL) | (np.linalg.det(ori) < 0)
+    # a take: numpy's stacked 3x3 matmul and LAPACK det go one matrix at a time (~2 us each); the
+    # same sums written out run over the whole array at once (~3x faster)
+    cols = [ori[..., :, k] for k in range(3)]
+    dev = np.zeros(ori.shape[:-2])
+    for i in range(3):
+        for j in range(i, 3):
+            gram = np.einsum("...k,...k->...", cols[i], cols[j])
+            np.maximum(dev, np.abs(gram - 1.0 if i == j else gram), out=dev)
+    det = np.einsum("...k,...k->...", ori[..., 0, :], np.cross(ori[..., 1, :], ori[..., 2, :]))
+    return (dev > ROT_TOL) | (det < 0)
+
+
 def invalid_mask(ori, acc, valid=None):
     """(..., 6) bool: True where a sample must not reach the model. ori (...,6,3,3), acc (...,6,3)."""
     ori = np.asarray(ori)
@@ -32,10 +50,7 @@ def invalid_mask(ori, acc, valid=None):
         # NaN compares False everywhere below, so the finiteness test alone catches it
         bad = ~(np.isfinite(ori).all(axis=(-1, -2)) & np.isfinite(acc).all(axis=-1))
         bad |= np.einsum("...i,...i->...", acc, acc) > ACC_LIMIT ** 2
-        dev = np.swapaxes(ori, -1, -2) @ ori
-        dev -= _EYE
-        bad |= np.abs(dev).max(axis=(-1, -2)) > ROT_TOL
-        bad |= np.linalg.det(ori) < 0
+        bad |= _not_rotation(ori)
     if valid is not None:
         bad |= ~np.asarray(valid, dtype=bool)
     return bad

@@ -94,7 +94,7 @@ def load_sides(model_path, workdir, log):
         cfg = json.loads((ROOT / "models" / "configs" / "cpu.json").read_text())["model"]
     torch.manual_seed(0)
     graph = InferenceGraph(build_model(cfg)).eval()
-    onnx_path = export_onnx(graph, Path(workdir) / "bench.onnx")
+    onnx_path = export_onnx(graph, Path(workdir) / "bench.onnx", lean=True)  # as models.export ships it
     from ..model_card import write_card
     write_card(onnx_path, version="bench-export")
     engine_b = Engine(onnx_path, threads=1)
