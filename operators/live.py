@@ -40,14 +40,15 @@ def _is_armature(self, obj):
 
 class GAIP_PG_take(bpy.types.PropertyGroup):
     name: bpy.props.StringProperty(name="Take")
-    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH')
-    frames: bpy.props.IntProperty(name="Frames")
-    action: bpy.props.StringProperty(name="Action")
+    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH', description="The take file (.gtake)")
+    frames: bpy.props.IntProperty(name="Frames", description="Frames in the take file")
+    action: bpy.props.StringProperty(name="Action", description="Action holding the take's keys (empty: none yet)")
     mode: bpy.props.StringProperty(name="Keys", description="online (live) or offline (re-solved)")
 
 
 class GAIP_PG_live(bpy.types.PropertyGroup):
-    protocol: bpy.props.EnumProperty(name="Protocol", items=PROTOCOL_ITEMS, default='GAIP')
+    protocol: bpy.props.EnumProperty(name="Protocol", items=PROTOCOL_ITEMS, default='GAIP',
+                                      description="Serial protocol of the sensors")
     ports: bpy.props.StringProperty(
         name="Ports", description="GAIP hub: one device path or URL (socket://host:port). WitMotion: six, "
         "comma-separated, in sensor order: left forearm, right forearm, left lower leg, right lower leg, head, "
@@ -56,20 +57,26 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
                                          description="ONNX model with its card (empty: the shipped model)")
     target: bpy.props.PointerProperty(name="Armature", type=bpy.types.Object, poll=_is_armature,
                                       description="Armature the live pose and the takes' keys go to")
-    takes_dir: bpy.props.StringProperty(name="Takes Folder", subtype='DIR_PATH',
+    takes_dir: bpy.props.StringProperty(name="Takes folder", subtype='DIR_PATH',
                                         description="Where takes are written (empty: gaip_takes beside the "
                                         ".blend, or in Blender's user data folder for an unsaved file)")
-    take_name: bpy.props.StringProperty(name="Take Name", default="take")
-    countdown_s: bpy.props.FloatProperty(name="Countdown", default=3.0, min=0.0, max=30.0, unit='TIME_ABSOLUTE')
-    hold_s: bpy.props.FloatProperty(name="Hold", default=3.0, min=0.5, max=30.0, unit='TIME_ABSOLUTE')
-    transition_s: bpy.props.FloatProperty(name="Into T-Pose", default=3.0, min=0.0, max=30.0,
-                                          unit='TIME_ABSOLUTE')
-    tpose_s: bpy.props.FloatProperty(name="T-Pose", default=3.0, min=0.5, max=30.0, unit='TIME_ABSOLUTE')
-    hold_alignment: bpy.props.EnumProperty(name="Held Sensor", items=ALIGNMENT_ITEMS, default='model')
-    sim_take: bpy.props.StringProperty(name="Simulator Take", subtype='FILE_PATH',
+    take_name: bpy.props.StringProperty(name="Take name", default="take",
+                                        description="Name of the next take; files are numbered <name>_001, _002, ...")
+    countdown_s: bpy.props.FloatProperty(name="Countdown", default=3.0, min=0.0, max=30.0, unit='TIME_ABSOLUTE',
+                                         description="Seconds before the heading hold starts")
+    hold_s: bpy.props.FloatProperty(name="Hold", default=3.0, min=0.5, max=30.0, unit='TIME_ABSOLUTE',
+                                    description="Seconds the held sensor is kept still (heading hold)")
+    transition_s: bpy.props.FloatProperty(name="Transition", default=3.0, min=0.0, max=30.0,
+                                          unit='TIME_ABSOLUTE',
+                                          description="Seconds to strap the sensor back on and get into the T-pose")
+    tpose_s: bpy.props.FloatProperty(name="T-pose", default=3.0, min=0.5, max=30.0, unit='TIME_ABSOLUTE',
+                                     description="Seconds the T-pose is held still")
+    hold_alignment: bpy.props.EnumProperty(name="Held sensor", items=ALIGNMENT_ITEMS, default='model',
+                                            description="How the pelvis sensor is held during the heading hold")
+    sim_take: bpy.props.StringProperty(name="Simulator take", subtype='FILE_PATH',
                                        description="IMU file the simulator streams (calibrated .gtake etc.)")
-    takes: bpy.props.CollectionProperty(type=GAIP_PG_take)
-    takes_index: bpy.props.IntProperty(name="Take", default=-1)
+    takes: bpy.props.CollectionProperty(type=GAIP_PG_take, description="Takes recorded or found in the takes folder")
+    takes_index: bpy.props.IntProperty(name="Take", default=-1, description="The selected take")
 
 
 # -- helpers ---------------------------------------------------------------------------------------
@@ -237,7 +244,7 @@ class GAIP_OT_live_disconnect(bpy.types.Operator):
 class GAIP_OT_live_simulator(bpy.types.Operator):
     """Stream a take through simulated sensors over pseudo-terminals (try live capture without hardware)"""
     bl_idname = "gaip.live_simulator"
-    bl_label = "Start Simulator"
+    bl_label = "Start simulator"
 
     def execute(self, context):
         from ..gaip_blender.commands.simulate import load_motion
@@ -285,7 +292,7 @@ class GAIP_OT_live_calibrate(bpy.types.Operator):
 class GAIP_OT_live_calibrate_cancel(bpy.types.Operator):
     """Stop the calibration countdown (the previous calibration stays in force)"""
     bl_idname = "gaip.live_calibrate_cancel"
-    bl_label = "Cancel Calibration"
+    bl_label = "Cancel calibration"
 
     def execute(self, context):
         sess = _session_or_report(self)
@@ -351,10 +358,10 @@ class TakeIndex:
 class GAIP_OT_take_rename(TakeIndex, bpy.types.Operator):
     """Rename a take: its file and its Action"""
     bl_idname = "gaip.take_rename"
-    bl_label = "Rename Take"
+    bl_label = "Rename take"
     bl_options = {'REGISTER', 'UNDO'}
 
-    name: bpy.props.StringProperty(name="New Name")
+    name: bpy.props.StringProperty(name="New name", description="New name of the take's file and Action")
 
     def invoke(self, context, event):
         i, item = _take_item(self, context)
@@ -388,7 +395,7 @@ class GAIP_OT_take_rename(TakeIndex, bpy.types.Operator):
 class GAIP_OT_take_delete(TakeIndex, bpy.types.Operator):
     """Remove a take from the list and its Action; the file is moved to the takes' "deleted" folder"""
     bl_idname = "gaip.take_delete"
-    bl_label = "Delete Take"
+    bl_label = "Delete take"
     bl_options = {'REGISTER', 'UNDO'}
 
     def invoke(self, context, event):
@@ -448,10 +455,11 @@ def rebake(op, context, mode):
 class GAIP_OT_take_rebake(TakeIndex, bpy.types.Operator):
     """Solve the take's file again and replace its Action's keys"""
     bl_idname = "gaip.take_rebake"
-    bl_label = "Re-bake Take"
+    bl_label = "Re-bake take"
     bl_options = {'REGISTER', 'UNDO'}
 
-    mode: bpy.props.EnumProperty(name="Mode", items=REBAKE_ITEMS, default='ONLINE')
+    mode: bpy.props.EnumProperty(name="Mode", items=REBAKE_ITEMS, default='ONLINE',
+                                  description="Solve the take offline (whole take) or online (the live protocol)")
 
     def execute(self, context):
         return rebake(self, context, self.mode)
@@ -460,7 +468,7 @@ class GAIP_OT_take_rebake(TakeIndex, bpy.types.Operator):
 class GAIP_OT_take_resolve_offline(TakeIndex, bpy.types.Operator):
     """Replace the take's online keys with the offline bidirectional solve of its recorded frames"""
     bl_idname = "gaip.take_resolve_offline"
-    bl_label = "Re-solve Offline"
+    bl_label = "Re-solve offline"
     bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
@@ -470,7 +478,7 @@ class GAIP_OT_take_resolve_offline(TakeIndex, bpy.types.Operator):
 class GAIP_OT_takes_refresh(bpy.types.Operator):
     """List take files of the takes folder that are not listed yet (e.g. after a crash)"""
     bl_idname = "gaip.takes_refresh"
-    bl_label = "Find Takes"
+    bl_label = "Find takes"
 
     def execute(self, context):
         from ..gaip_blender.takefile import read_take
@@ -498,4 +506,5 @@ CLASSES = (GAIP_PG_take, GAIP_PG_live, GAIP_OT_live_connect, GAIP_OT_live_discon
            GAIP_OT_live_calibrate, GAIP_OT_live_calibrate_cancel, GAIP_OT_live_record, GAIP_OT_live_stop,
            GAIP_OT_take_rename, GAIP_OT_take_delete, GAIP_OT_take_rebake, GAIP_OT_take_resolve_offline,
            GAIP_OT_takes_refresh)
-PROPERTIES = (("Scene", "gaip_live", lambda: bpy.props.PointerProperty(type=GAIP_PG_live)),)
+PROPERTIES = (("Scene", "gaip_live", lambda: bpy.props.PointerProperty(
+    type=GAIP_PG_live, description="GAIP live capture settings and takes of this scene")),)

@@ -1,4 +1,4 @@
-"""The "Live Capture" and "Takes" sections of the GAIP sidebar tab.
+"""The "Live capture" and "Takes" sections of the GAIP sidebar tab.
 
 Drawing only reads: the session's status() and calibration_status() (cheap, no device access); the
 live tick redraws the sidebar ~10 times a second while connected. `sensor_rows` and
@@ -59,7 +59,7 @@ def _multiline(layout, text, icon='NONE', width=60):
 
 class GAIP_PT_live(bpy.types.Panel):
     bl_idname = "GAIP_PT_live"
-    bl_label = "Live Capture"
+    bl_label = "Live capture"
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
     bl_category = "GAIP"
