@@ -318,6 +318,7 @@ class GAIP_OT_live_record(bpy.types.Operator):
         except GaipError as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
+        live_runtime.get().take_error = ""
         if sess.calibration is None:
             self.report({'WARNING'}, f"recording {path.name} uncalibrated: calibrate before it can be solved")
         else:
@@ -332,7 +333,7 @@ class GAIP_OT_live_stop(bpy.types.Operator):
 
     def execute(self, context):
         sess = _session_or_report(self)
-        if sess is None or not sess.recording:
+        if sess is None or not (sess.recording or sess.recording_failed):
             if sess is not None:
                 self.report({'WARNING'}, "not recording")
             return {'CANCELLED'}
@@ -347,6 +348,20 @@ class GAIP_OT_live_stop(bpy.types.Operator):
         msg = f"take {item.name}: {rec.frames} frames in {rec.path}"
         self.report({'INFO'}, msg + (f", online keys in Action {action.name!r}" if action is not None else
                                      " (no online keys: no model or no armature)"))
+        return {'FINISHED'}
+
+
+class GAIP_OT_live_report(bpy.types.Operator):
+    """Report a live capture error in Blender's status bar and Info log (used by the live tick)"""
+    bl_idname = "gaip.live_report"
+    bl_label = "Report live capture error"
+    bl_options = {'INTERNAL'}
+
+    message: bpy.props.StringProperty(name="Message", description="The error to report",
+                                      options={'SKIP_SAVE'})
+
+    def execute(self, context):
+        self.report({'ERROR'}, self.message)
         return {'FINISHED'}
 
 
@@ -504,6 +519,7 @@ class GAIP_OT_takes_refresh(bpy.types.Operator):
 
 CLASSES = (GAIP_PG_take, GAIP_PG_live, GAIP_OT_live_connect, GAIP_OT_live_disconnect, GAIP_OT_live_simulator,
            GAIP_OT_live_calibrate, GAIP_OT_live_calibrate_cancel, GAIP_OT_live_record, GAIP_OT_live_stop,
+           GAIP_OT_live_report,
            GAIP_OT_take_rename, GAIP_OT_take_delete, GAIP_OT_take_rebake, GAIP_OT_take_resolve_offline,
            GAIP_OT_takes_refresh)
 PROPERTIES = (("Scene", "gaip_live", lambda: bpy.props.PointerProperty(

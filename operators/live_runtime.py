@@ -49,6 +49,7 @@ class Runtime:
         self.last_pose = None        # the LivePose last applied
         self.applied = 0             # poses applied since connect
         self.message = ""            # last wizard / error message for the panel
+        self.take_error = ""         # why the last take stopped early (disk full...), until the next Record
         self.simulator = None        # an in-process Simulator started from the panel, if any
         self._amap = None
         self._amap_key = None

@@ -40,6 +40,8 @@ def tick(context=None):
     sess = rt.session
     if sess is None:
         return None
+    if sess.recording_failed:
+        finish_failed_take(context, sess, rt)
     lp = sess.latest_pose()
     if lp is not None and lp is not rt.last_pose:
         obj = rt.target_object()
@@ -61,6 +63,26 @@ def tick(context=None):
             rt.message = "\n".join([st["instruction"]] + st["problems"]) if st["failed"] else st["instruction"]
         _redraw(context)
     return next_interval(rt.last_pose, sess.clock(), 1.0 / sess.fps)
+
+
+def finish_failed_take(context, sess, rt):
+    """The take writer stopped the take (disk full, read-only folder): list the take as Stop would
+    (its file holds every frame before the failure), keep the message for the panel, report it."""
+    from .live import finish_recording
+    rec = sess.take_failed_recording()
+    if rec is None:
+        return
+    msg = rec.error or f"recording of {rec.path} stopped"
+    try:
+        finish_recording(context if getattr(context, "scene", None) is not None else bpy.context, rec)
+    except Exception as exc:   # keying must not kill the timer; the file is kept either way
+        msg = f"{msg}; the take is kept in {rec.path}, but keying failed: {exc}"
+    rt.take_error = msg
+    try:
+        bpy.ops.gaip.live_report(message=msg)
+    except Exception as exc:   # an ERROR report raises RuntimeError carrying it: that one is done
+        if msg not in str(exc):  # no usable context: the panel and the console still say it
+            print(f"[GAIP] ERROR: {msg}")
 
 
 def _redraw(context):

@@ -113,6 +113,8 @@ class GAIP_PT_live(bpy.types.Panel):
             row = layout.row(align=True)
             row.prop(s, "take_name", text="")
             row.operator("gaip.live_record", icon='REC')
+            if rt.take_error:
+                _multiline(layout, rt.take_error, 'ERROR')
         else:
             layout.label(text=f"Recording {rec['name']}: {rec['seconds']:.1f} s", icon='REC')
             if rec["error"]:

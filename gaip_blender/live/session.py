@@ -76,6 +76,8 @@ class LiveSession:
         self._wizard = None
         self._writer = None
         self._rec = None                       # dict of the take being recorded
+        self._failed_take = None               # (writer, rec) of a take the writer stopped (disk full...)
+        self.take_error = ""                   # why the last take stopped early ("" while fine)
         self._latest_pose = None
         self._queue = collections.deque()
         self._wake = threading.Event()
@@ -111,7 +113,7 @@ class LiveSession:
     def stop(self):
         """Disconnect. A take being recorded is finished first (nothing that arrived is lost)."""
         result = None
-        if self.recording:
+        if self.recording or self._failed_take is not None:
             result = self.stop_recording(wait_s=0.3)
         self.rig.stop()
         self._stop.set()
@@ -187,7 +189,11 @@ class LiveSession:
             self._calibration = wiz.result
             self._calibrated_at = [r.opens for r in self.rig.readers]
             if self._writer is not None:
-                self._writer.update_calibration(wiz.result.to_dict())
+                try:
+                    self._writer.update_calibration(wiz.result.to_dict())
+                except GaipError as exc:   # the disk failed: the take ends here, kept
+                    self._rec["error"] = str(exc)
+                    self._stop_failed_take(self._writer, self._rec)
 
     # -- recording -------------------------------------------------------------------------------
     @property
@@ -202,6 +208,9 @@ class LiveSession:
         with self._lock:
             if self._writer is not None:
                 raise GaipError(f"already recording {self._rec['path']}")
+            if self._failed_take is not None:
+                raise GaipError(f"the take {self._failed_take[1]['path']} stopped on a write error: "
+                                "finish it (Stop) first")
             cal = self._calibration
             meta = {"name": name or path.stem, "source": "live", "ports": [p.path for p in self.ports],
                     "protocols": sorted({p.protocol for p in self.ports})}
@@ -212,7 +221,23 @@ class LiveSession:
             self._rec = {"path": path, "name": meta["name"], "first": -1, "last": -1, "frames": 0, "t0": None,
                          "poses": {}, "error": "", "events_from": len(self.rig.events), "end": None}
             self._writer = writer
+            self.take_error = ""
         return path
+
+    @property
+    def recording_failed(self):
+        """True when the take writer stopped the take (disk full, folder gone read-only, I/O error):
+        the file holds every frame before it; take_failed_recording() returns its Recording."""
+        return self._failed_take is not None
+
+    def take_failed_recording(self, wait_s=0.0):
+        """The Recording of a take the writer stopped, once (None when there is none)."""
+        with self._lock:
+            if self._failed_take is None:
+                return None
+            writer, rec = self._failed_take
+            self._failed_take = None
+        return self._finish_recording(writer, rec, wait_s)
 
     def stop_recording(self, wait_s=0.5):
         """Close the take (every frame that arrived is in it) and return a Recording with the online
@@ -220,13 +245,20 @@ class LiveSession:
         with self._lock:
             writer, rec = self._writer, self._rec
             if writer is None:
-                raise GaipError("not recording")
+                if self._failed_take is None:
+                    raise GaipError("not recording")
+                writer, rec = self._failed_take
+                self._failed_take = None
             self._writer = None
             rec["end"] = rec["last"]
+        return self._finish_recording(writer, rec, wait_s)
+
+    def _finish_recording(self, writer, rec, wait_s):
         error = rec["error"]
         try:
-            writer.add_metadata({"frames": rec["frames"], "first_rig_frame": rec["first"],
-                                 "events": [list(e[1:4]) for e in list(self.rig.events)[rec["events_from"]:]]})
+            if writer.failed is None:
+                writer.add_metadata({"frames": rec["frames"], "first_rig_frame": rec["first"],
+                                     "events": [list(e[1:4]) for e in list(self.rig.events)[rec["events_from"]:]]})
         except GaipError as exc:
             error = error or str(exc)
         writer.close()
@@ -275,7 +307,10 @@ class LiveSession:
                     rec["frames"] += 1
                     rec["last"] = frame.index
                 except (GaipError, OSError) as exc:   # disk full etc.: keep what is written, say so
-                    rec["error"] = f"{rec['path']}: recording stopped at frame {rec['frames']}: {exc}"
+                    rec["error"] = str(exc) if isinstance(exc, GaipError) else \
+                        f"{rec['path']}: cannot write the take: {exc}; recording stopped after {rec['frames']} frames"
+                    self._stop_failed_take(writer, rec)
+                    writer = None
         if self.engine is None:
             return
         item = (frame, cal, rec if writer is not None else None)
@@ -284,6 +319,18 @@ class LiveSession:
             return
         self._queue.append(item)
         self._wake.set()
+
+    def _stop_failed_take(self, writer, rec):
+        """Under the lock: the writer failed, so the take ends here (no more appends, the file is
+        released); the main thread collects its Recording with take_failed_recording()."""
+        self._writer = None
+        rec["end"] = rec["last"]
+        self._failed_take = (writer, rec)
+        self.take_error = rec["error"]
+        try:
+            writer.close()
+        except GaipError:
+            pass  # the writer already failed; what it wrote stays readable
 
     # -- the engine thread -----------------------------------------------------------------------
     def _engine_loop(self):
@@ -385,6 +432,7 @@ class LiveSession:
                        "backlog": len(self._queue), "restarts": self.engine_restarts,
                        "errors": self.engine_errors, "last_error": self.engine_last_error},
             "frames": self.frames_seen,
+            "take_error": self.take_error,
         }
 
 
