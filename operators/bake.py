@@ -34,7 +34,7 @@ def armature_target_items(self, context):
 def run_bake(op, context, paths, bvh_dir=None):
     """Shared by the import and batch operators: bake, progress, report. Returns the operator set."""
     try:
-        engine = baking.get_engine(bpy.path.abspath(op.model_path) if op.model_path else None)
+        engine = baking.get_engine(baking.preferred_model(op.model_path))
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}

@@ -28,6 +28,32 @@ FRAME_START = 1
 _ENGINES = {}
 
 
+def preferences():
+    """The extension's preferences, or None when it is not enabled as an add-on (tests, the CLI)."""
+    from ..ui.preferences import get_preferences
+    try:
+        return get_preferences()
+    except AttributeError:  # no context preferences (some command-line runs): the defaults
+        return None
+
+
+def preferred_model(path=""):
+    """The model file to use: `path` (an operator's or the live settings' Model) when set, else the
+    preferences' model file when set, else None (the shipped models/gaip.onnx)."""
+    if path:
+        return bpy.path.abspath(path)
+    prefs = preferences()
+    if prefs is not None and prefs.model_file:
+        return bpy.path.abspath(prefs.model_file)
+    return None
+
+
+def action_fps(solve_fps):
+    """Frame rate Actions are keyed at: the preferences' fps when enabled, else the solve's own."""
+    prefs = preferences()
+    return float(prefs.fps) if prefs is not None and prefs.fps > 0 else float(solve_fps)
+
+
 def get_engine(model_path=None, threads=1):
     """The verified engine for model_path (default: the shipped models/gaip.onnx), cached per file
     state so a re-bake does not re-hash and re-open the model. Raises ModelError."""
@@ -65,6 +91,8 @@ class BakeResult:
     bvh_error: str = ""  # baked, but the BVH export failed
     seconds: float = 0.0
     timings: dict = field(default_factory=dict)  # {"import", "solve", "key"} seconds
+    scene_fps: float = 0.0  # rate the Action is keyed at (preferences' fps, else the model's)
+    frame_end: int = 0  # last keyed frame
 
     @property
     def ok(self):
@@ -98,12 +126,15 @@ def write_take_action(obj, solved, action_name=None, amap=None):
     """Key one solved take onto obj; returns the Action. Raises before touching anything on bad data."""
     amap = amap or ArmatureMap(obj)
     bone_quats, _ = amap.convert(solved.pose.astype(np.float64))
-    frames = FRAME_START + np.arange(len(solved), dtype=np.float64)
+    fps = action_fps(solved.fps)  # another scene rate than the model's: keys keep their times
+    frames = FRAME_START + np.arange(len(solved), dtype=np.float64) * (fps / float(solved.fps))
     action = write_pose_action(obj, action_name or solved.name, bone_quats, frames, replace=True)
     action["gaip_source"] = str(solved.path)
     action["gaip_mode"] = solved.mode
     action["gaip_fps"] = float(solved.fps)
     action["gaip_filled_samples"] = int(solved.filled.sum())
+    action["gaip_scene_fps"] = fps
+    action["gaip_frame_end"] = int(np.ceil(frames[-1] - 1e-6)) if len(frames) else FRAME_START
     action.use_fake_user = True  # several takes share one armature: keep the unassigned ones on save
     return action
 
@@ -121,6 +152,7 @@ def bake_file(scene, path, engine, mode, target, action_name=None):
         res.timings = {**solved.seconds, "key": time.perf_counter() - t_key}
         res.name, res.action, res.armature = solved.name, action.name, obj.name
         res.frames, res.fps, res.filled, res.notes = len(solved), solved.fps, int(solved.filled.sum()), solved.notes
+        res.scene_fps, res.frame_end = action["gaip_scene_fps"], action["gaip_frame_end"]
     except GaipError as exc:
         res.error = str(exc)
     except Exception as exc:  # a bug must not stop a batch; name it so it gets reported
@@ -163,7 +195,7 @@ def bake_files(scene, paths, engine, mode="offline", target=NEW, scheme="smpl", 
     done = [r for r in results if not r.error]
     obj = holder.get("obj")
     if set_scene and done:
-        set_scene_timing(scene, done[-1].fps, FRAME_START + max(r.frames for r in done) - 1)
+        set_scene_timing(scene, done[-1].scene_fps, max(r.frame_end for r in done))
     return results, obj
 
 

@@ -58,8 +58,9 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
     target: bpy.props.PointerProperty(name="Armature", type=bpy.types.Object, poll=_is_armature,
                                       description="Armature the live pose and the takes' keys go to")
     takes_dir: bpy.props.StringProperty(name="Takes folder", subtype='DIR_PATH',
-                                        description="Where takes are written (empty: gaip_takes beside the "
-                                        ".blend, or in Blender's user data folder for an unsaved file)")
+                                        description="Where takes are written (empty: the preferences' take folder, "
+                                        "else gaip_takes beside the .blend, or in Blender's user data folder "
+                                        "for an unsaved file)")
     take_name: bpy.props.StringProperty(name="Take name", default="take",
                                         description="Name of the next take; files are numbered <name>_001, _002, ...")
     countdown_s: bpy.props.FloatProperty(name="Countdown", default=3.0, min=0.0, max=30.0, unit='TIME_ABSOLUTE',
@@ -98,9 +99,22 @@ def port_specs(s):
     return [PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)]
 
 
+def prefill_from_preferences(s):
+    """An empty Ports field takes the preferences' port and protocol (the user's usual sensors)."""
+    prefs = baking.preferences()
+    if prefs is not None and prefs.port and not s.ports.strip():
+        s.protocol = prefs.protocol.upper()
+        s.ports = prefs.port
+
+
 def takes_folder(s):
+    """The scene's Takes folder, else the preferences' take folder, else gaip_takes beside the .blend
+    (Blender's user data folder for an unsaved file)."""
     if s.takes_dir:
         return Path(bpy.path.abspath(s.takes_dir))
+    prefs = baking.preferences()
+    if prefs is not None and prefs.take_folder:
+        return Path(bpy.path.abspath(prefs.take_folder))
     if bpy.data.filepath:
         return Path(bpy.path.abspath("//gaip_takes"))
     return Path(bpy.utils.user_resource('DATAFILES', path="gaip_takes", create=True))
@@ -162,7 +176,7 @@ def finish_recording(context, rec):
     action["gaip_live"] = True
     item.action = action.name
     item.mode = "online"
-    baking.set_scene_timing(context.scene, sess_fps, baking.FRAME_START + n - 1)
+    baking.set_scene_timing(context.scene, action["gaip_scene_fps"], action["gaip_frame_end"])
     return item, action
 
 
@@ -199,6 +213,7 @@ class GAIP_OT_live_connect(bpy.types.Operator):
             self.report({'WARNING'}, "already connected")
             return {'CANCELLED'}
         s = settings(context)
+        prefill_from_preferences(s)
         try:
             specs = port_specs(s)
         except GaipError as exc:
@@ -206,7 +221,7 @@ class GAIP_OT_live_connect(bpy.types.Operator):
             return {'CANCELLED'}
         engine = None
         try:
-            engine = baking.get_engine(bpy.path.abspath(s.model_path) if s.model_path else None)
+            engine = baking.get_engine(baking.preferred_model(s.model_path))
         except GaipError as exc:
             self.report({'WARNING'}, f"live preview is off (recording still works): {exc}")
         sess = LiveSession(specs, engine=engine).start()
@@ -453,7 +468,7 @@ def rebake(op, context, mode):
         return {'CANCELLED'}
     s = settings(context)
     try:
-        engine = baking.get_engine(bpy.path.abspath(s.model_path) if s.model_path else None)
+        engine = baking.get_engine(baking.preferred_model(s.model_path))
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
@@ -462,7 +477,7 @@ def rebake(op, context, mode):
         op.report({'ERROR'}, res.error)
         return {'CANCELLED'}
     item.action, item.mode, item.frames = res.action, mode.lower(), res.frames
-    baking.set_scene_timing(context.scene, res.fps, baking.FRAME_START + res.frames - 1)
+    baking.set_scene_timing(context.scene, res.scene_fps, res.frame_end)
     op.report({'INFO'}, f"{item.name}: {res.frames} frames solved {mode.lower()} into Action {res.action!r}")
     return {'FINISHED'}
 
