@@ -19,6 +19,7 @@ import argparse
 import hashlib
 import json
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -270,7 +271,7 @@ def main(argv=None):
     results = [done[v.short] for v in variants]
     failed = [r["short"] for r in results if "error" in r]
     from .compare_report import write_report
-    command = "python -m models.compare " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m models.compare " + shlex.join(argv if argv is not None else sys.argv[1:])
     out = write_report(results, args, command, time.time() - t0)
     print(f"wrote {out} and its charts" + (f"; FAILED: {', '.join(failed)}" if failed else ""))
     return 1 if failed else 0

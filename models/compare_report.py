@@ -6,6 +6,7 @@ the report includes them verbatim under "Findings", so rerunning the command doe
 import datetime as dt
 import os
 import platform
+import textwrap
 from pathlib import Path
 
 METRICS = [("sip_deg", "SIP Err (deg)", "sip"), ("ang_deg", "Ang Err (deg)", "ang"),
@@ -92,15 +93,15 @@ def data_section(results, args):
             f"**the variants trained on {len(builds)} different cache builds** (it was rebuilt during the run)")
     lines = [f"- Data: corpus cache `{cache}`, built {datas[0].get('built') if datas else '?'}; {same}. "
              "Training uses the train split plus its mirror image (data.mirror)."]
-    for r in results:
-        if r["role"] == "extra" and r.get("train"):
-            built = r["train"]["data"].get("built")
-            lines.append(f"- {r['label']} (not budget-matched, trained before this run): cache built {built}"
-                         + ("" if built == datas[0].get("built") else " — **a different build**"))
     for split, d in manifest_summary(cache)["splits"].items():
         subj = ", ".join(d["subjects"][:8]) + (" …" if len(d["subjects"]) > 8 else "")
         lines.append(f"  - {split}: {d['clips']} clips, {d['frames']:,} frames ({d['minutes']} min), "
                      f"subjects {subj}")
+    for r in results:
+        if r["role"] == "extra" and r.get("train"):
+            built = r["train"]["data"].get("built")
+            lines.append(f"- {r['label']}: trained outside this command (--extra, its own schedule), cache "
+                         f"built {built}" + ("" if built == datas[0].get("built") else " — **a different build**"))
     return lines
 
 
@@ -120,7 +121,7 @@ def chart(results, splits, key, name, path):
         std = [v["std"] if v else 0 for v in vals]
         ax.bar(x - 0.4 + width * (i + 0.5), mean, width, yerr=std, capsize=2, label=f"{split} {mode}")
     ax.set_xticks(x)
-    ax.set_xticklabels([r["label"].replace(" (", "\n(") for r in results], fontsize=8)
+    ax.set_xticklabels([textwrap.fill(r["label"], 16) for r in results], fontsize=8)
     ax.set_ylabel(name)
     ax.set_title(f"{name}: mean ± std over sequences (lower is better)")
     ax.legend(fontsize=8)
@@ -138,8 +139,8 @@ def write_report(results, args, command, seconds):
     ablations = [r for r in results if r["role"] == "ablation"] + [r for r in results if r["role"] == "both"]
     now = dt.datetime.now().strftime("%Y-%m-%d %H:%M")
     md = ["# GAIP beside its peers and its ablations", "",
-          f"Generated {now} by `{command}` ({seconds / 60:.0f} min). Do not edit: rerun the command "
-          f"(it skips variants already trained with the same config, budget and data). Hand-written notes "
+          f"Generated {now} by `{command}` (this invocation: {seconds / 60:.0f} min; it reuses variants already "
+          f"trained with the same config, budget and data). Do not edit: rerun the command. Hand-written notes "
           f"go into `{out.stem}_notes.md`, included below under Findings.", "",
           "## Setup"]
     md += data_section(results, args)
