@@ -166,8 +166,14 @@ def _dense(g, x, wb, relu=False):
     return g.op("Relu", y) if relu else y
 
 
-def _normalize(g, v, axes):
-    norm = g.op("Sqrt", g.op("ReduceSum", g.op("Mul", v, v), axes, keepdims=1))
+def _sum3(g, v):
+    """Sum over the last axis (3), repeated 3 times: x @ ones(3, 3). Keeps the following elementwise
+    ops same-shaped (onnxruntime broadcasts (..., 1) against (..., 3) an element at a time)."""
+    return g.op("MatMul", v, g.const(np.ones((3, 3))))
+
+
+def _normalize(g, v):
+    norm = g.op("Sqrt", _sum3(g, g.op("Mul", v, v)))
     return g.op("Div", v, g.op("Max", norm, g.const(EPS)))
 
 
@@ -213,11 +219,10 @@ def build_model(regressor, opset):
     d6 = _dense(g, g.op("Concat", r, h, axis=2), maps["rot"])                      # (T,B,90)
     d6 = g.op("Reshape", g.op("Transpose", d6, perm=[1, 0, 2]), g.ints(0, 0, SLOTS, 6))
     # 6D -> matrix (Gram-Schmidt, fk_torch.sixd_to_matrix)
-    last = g.ints(-1)
     a1, a2 = g.op("Split", d6, g.ints(3, 3), axis=3, outputs=2)
-    b1 = _normalize(g, a1, last)
-    dot = g.op("ReduceSum", g.op("Mul", b1, a2), last, keepdims=1)
-    b2 = _normalize(g, g.op("Sub", a2, g.op("Mul", dot, b1)), last)
+    b1 = _normalize(g, a1)
+    dot = _sum3(g, g.op("Mul", b1, a2))
+    b2 = _normalize(g, g.op("Sub", a2, g.op("Mul", dot, b1)))
     c = g.op("Concat", b1, b2, axis=3)
     # tiny per-joint products as large GEMMs with 0/1 selection matrices (exact: x * 1 + 0 terms);
     # onnxruntime runs batched 3x3 MatMuls and last-axis Gathers an item at a time
