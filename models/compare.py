@@ -212,12 +212,13 @@ def eval_run(ckpt_dir, run_dir, splits, cache_arg, synthetic):
                    training={"config": st["cfg"], "wall_time_min": round(st["elapsed_s"] / 60, 2)})
     cache = cache_arg or st["cfg"]["data"]["cache"]
     data = data_identity(cache, synthetic)
-    key = sha({"onnx": sha256_file(onnx_path), "splits": list(splits), "data": data})
+    engine = Engine(onnx_path, card_path, threads=1)
+    settings = {"chunk": engine.chunk, "context": engine.context, "batch": engine.batch}   # offline chunking
+    key = sha({"onnx": sha256_file(onnx_path), "splits": list(splits), "data": data, "engine": settings})
     old = read_json(run_dir / "eval.json")
     if old and old.get("key") == key:
         print(f"{run_dir}: evaluation up to date")
         return 0
-    engine = Engine(onnx_path, card_path, threads=1)
     results = {}
     for split in splits:
         clips = eval_clips(cache, split, synthetic, st["cfg"])
@@ -228,7 +229,7 @@ def eval_run(ckpt_dir, run_dir, splits, cache_arg, synthetic):
         results[split] = evaluate_clips(engine, clips)
         results[split]["seconds"] = round(time.time() - t0, 1)
         print(f"{run_dir}: {split} evaluated in {results[split]['seconds']} s", flush=True)
-    write_json(run_dir / "eval.json", {"key": key, "checkpoint": str(ckpt), "steps": st["step"],
+    write_json(run_dir / "eval.json", {"key": key, "checkpoint": str(ckpt), "steps": st["step"], "engine": settings,
                                        "params": sum(p.numel() for p in graph.parameters()),
                                        "onnx_bytes": onnx_path.stat().st_size, "results": results})
     return 0
