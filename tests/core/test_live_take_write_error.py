@@ -31,7 +31,9 @@ def test_disk_full_mid_take_stops_recording_and_keeps_the_take(tmp_path, monkeyp
         path = sess.record(tmp_path / "full.gtake")
         w = sess._writer
         budget = FRAMES_BEFORE * w.record_size + w.record_size // 2   # then a partial record, then ENOSPC
+        before = w.frames            # frames keep arriving on the rig thread while the wrapper goes in
         monkeypatch.setattr(takefile, "os", FailingOs(budget, errno.ENOSPC))
+        after = w.frames
         assert wait_until(lambda: sess.recording_failed, 3.0), "the session did not notice the failed write"
         assert not sess.recording
         st = sess.status()
@@ -46,12 +48,13 @@ def test_disk_full_mid_take_stops_recording_and_keeps_the_take(tmp_path, monkeyp
             sess.record(tmp_path / "next.gtake")
 
         rec = sess.take_failed_recording() if collect == "tick" else sess.stop_recording()
-        assert rec.frames == FRAMES_BEFORE and rec.path == path and rec.error == st["take_error"]
+        assert before + FRAMES_BEFORE <= rec.frames <= after + FRAMES_BEFORE
+        assert rec.path == path and rec.error == st["take_error"]
         assert sess.take_failed_recording() is None
         with pytest.raises(GaipError):
             sess.stop_recording()
         take = read_take(path, strict=True)               # no partial record, nothing damaged
-        assert not take.complete and len(take) == FRAMES_BEFORE
+        assert not take.complete and len(take) == rec.frames
         assert_take_is_rig_stream(take, rig_frames(sess, rec.first_frame, rec.frames))
 
         nxt = sess.record(tmp_path / "next.gtake")        # the next take records normally
