@@ -13,6 +13,7 @@ from gaip_blender import blender_space  # noqa: E402
 from gaip_blender.fk import forward_kinematics  # noqa: E402
 from gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
 from gaip_blender.skeleton import PARENTS, rest_joints, scheme_names  # noqa: E402
+from blender_support import world_heads  # noqa: E402
 
 ext = load_extension_package()
 armature = ext.operators.armature
@@ -45,12 +46,6 @@ def randomise_rest(obj, rng):
         bpy.ops.object.mode_set(mode='OBJECT')
 
 
-def world_heads(obj, names):
-    bpy.context.view_layer.update()
-    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    mw = np.array(ev.matrix_world)
-    heads = np.array([np.array(ev.pose.bones[n].head) for n in names])
-    return heads @ mw[:3, :3].T + mw[:3, 3]
 
 
 def expected_heads(obj, local, trans, smpl_to_armature):

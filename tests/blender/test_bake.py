@@ -13,6 +13,7 @@ from gaip_blender.fk import forward_kinematics  # noqa: E402
 from gaip_blender.rotations import matrix_to_quat, quat_conjugate, quat_multiply  # noqa: E402
 from gaip_blender.skeleton import IMU_NAMES, scheme_names  # noqa: E402
 from gaip_blender.takefile import TakeWriter, identity_calibration  # noqa: E402
+from blender_support import draw_recorded, world_heads  # noqa: E402
 
 ext = load_extension_package()
 pytestmark = pytest.mark.blender
@@ -54,11 +55,6 @@ def evaluated_quats(obj, names):
     return np.array([np.array(ev.pose.bones[n].rotation_quaternion) for n in names])
 
 
-def world_heads(obj, names):
-    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    mw = np.array(ev.matrix_world)
-    heads = np.array([np.array(ev.pose.bones[n].head) for n in names])
-    return heads @ mw[:3, :3].T + mw[:3, 3]
 
 
 def quat_angle(a, b):
@@ -182,19 +178,7 @@ def test_batch_folder_with_a_bad_file_bakes_the_rest_and_exports_bvh(empty_scene
 def test_menu_entry_and_panel_section(extension):
     import_menu = bpy.types.TOPBAR_MT_file_import
     assert ext.operators.bake.menu_func_import in import_menu._dyn_ui_initialize()
-    calls = []
-
-    class Recorder:
-        def __getattr__(self, name):
-            def record(*args, **kwargs):
-                calls.append((name, args, kwargs))
-                return self
-            return record
-
-    class FakePanel:
-        layout = Recorder()
-
-    bpy.types.GAIP_PT_bake.draw(FakePanel(), bpy.context)
+    calls = draw_recorded(bpy.types.GAIP_PT_bake, bpy.context)
     ops = [c[1][0] for c in calls if c[0] == "operator"]
     assert ops.count("gaip.import_imu_take") == 2 and "gaip.batch_bake_folder" in ops
     mode = bpy.ops.gaip.import_imu_take.get_rna_type().properties["mode"]

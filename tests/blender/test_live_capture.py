@@ -16,6 +16,7 @@ from gaip_blender.devices.simulator import Simulator  # noqa: E402
 from gaip_blender.fk import forward_kinematics  # noqa: E402
 from gaip_blender.importers import load_imu_file  # noqa: E402
 from gaip_blender.rotations import quat_conjugate, quat_multiply  # noqa: E402
+from blender_support import world_heads  # noqa: E402
 
 ext = load_extension_package()
 pytestmark = pytest.mark.blender
@@ -30,12 +31,6 @@ def quat_angle(a, b):
     return 2 * np.arctan2(np.linalg.norm(rel[..., 1:], axis=-1), np.abs(rel[..., 0]))
 
 
-def world_heads(obj, names):
-    bpy.context.view_layer.update()
-    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    mw = np.array(ev.matrix_world)
-    heads = np.array([np.array(ev.pose.bones[n].head) for n in names])
-    return heads @ mw[:3, :3].T + mw[:3, 3]
 
 
 def tick_until(cond, timeout):

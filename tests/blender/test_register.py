@@ -3,6 +3,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+from blender_support import draw_recorded  # noqa: E402
+
 pytestmark = pytest.mark.blender
 
 
@@ -54,18 +56,6 @@ def test_a_failed_register_leaves_nothing_behind(extension, monkeypatch):
 
 def test_panel_draws_the_operator_menu(extension):
     """Panels cannot draw headless; call draw() with a recording layout instead."""
-    calls = []
-
-    class Recorder:
-        def __getattr__(self, name):
-            def record(*args, **kwargs):
-                calls.append((name, args, kwargs))
-                return self
-            return record
-
-    class FakePanel:
-        layout = Recorder()
-
-    bpy.types.GAIP_PT_main.draw(FakePanel(), bpy.context)
+    calls = draw_recorded(bpy.types.GAIP_PT_main, bpy.context)
     menus = [c for c in calls if c[0] == "operator_menu_enum"]
     assert menus and menus[0][1] == ("gaip.add_smpl_armature", "scheme")

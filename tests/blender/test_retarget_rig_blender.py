@@ -15,6 +15,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+from blender_support import draw_recorded  # noqa: E402
 from conftest import load_extension_package  # noqa: E402
 from gaip_blender import retarget_rig as rr  # noqa: E402
 from gaip_blender.motion import load_smpl_motion  # noqa: E402
@@ -233,22 +234,10 @@ def _curves(obj, action):
 
 @pytest.mark.blender
 def test_panel_draws_source_bone_map_and_operator(extension, empty_scene):
-    calls = []
-
-    class Recorder:
-        def __getattr__(self, name):
-            def record(*args, **kwargs):
-                calls.append((name, args))
-                return self
-            return record
-
-    class FakePanel:
-        layout = Recorder()
-
     obj = build_rig(empty_scene.collection, list(GAME_NAMES), 0.0)
     bpy.context.view_layer.objects.active = obj
     bpy.ops.gaip.bone_map_auto(preset='generic')
-    bpy.types.GAIP_PT_retarget.draw(FakePanel(), bpy.context)
+    calls = draw_recorded(bpy.types.GAIP_PT_retarget, bpy.context)
     names = [c[0] for c in calls]
     assert "template_list" in names
     ops = [c[1][0] for c in calls if c[0] == "operator_menu_enum"]

@@ -10,18 +10,13 @@ bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
 from gaip_blender.motion import load_smpl_motion  # noqa: E402
+from blender_support import world_heads  # noqa: E402
 
 ext = load_extension_package()
 armature = ext.operators.armature
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "mocap" / "cmu-daz_salsa_01_short.bvh"
 
 
-def world_heads(obj, names, frame):
-    bpy.context.scene.frame_set(frame)
-    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    mw = np.array(ev.matrix_world)
-    h = np.array([np.array(ev.pose.bones[n].head) for n in names])
-    return h @ mw[:3, :3].T + mw[:3, 3]
 
 
 @pytest.fixture

@@ -14,6 +14,7 @@ from onnx_fixture import random_take, tiny_model  # noqa: E402,F401
 from gaip_blender.rotations import matrix_to_quat  # noqa: E402
 from gaip_blender.skeleton import IMU_NAMES, scheme_names  # noqa: E402
 from gaip_blender.takefile import TakeWriter, identity_calibration  # noqa: E402
+from blender_support import world_heads  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.e2e
@@ -26,11 +27,6 @@ def write_take(path, num_frames, seed):
     return path
 
 
-def world_heads(obj, names, frame):
-    bpy.context.scene.frame_set(frame)
-    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    mw = np.array(ev.matrix_world)
-    return np.array([np.array(ev.pose.bones[n].head) for n in names]) @ mw[:3, :3].T + mw[:3, 3]
 
 
 def test_bake_exports_each_take_to_fbx(tiny_model, tmp_path):
