@@ -53,10 +53,15 @@ def test_socket_hub_streams_is_lost_when_the_connection_drops_and_reconnects():
     hub = TcpHub()
     rig = Rig([PortSpec(f"socket://127.0.0.1:{hub.port}", "gaip")]).start()
     try:
+        # The hub streams fresh frames. One frame can miss a sample's deadline under CPU load (held, then
+        # merged into the next), so wait for an all-fresh frame instead of sampling one instant.
+        def streaming_fresh():
+            f = rig.latest_frame()
+            return f is not None and f.index >= 20 and f.state.tolist() == [FRESH] * 6
         end = time.monotonic() + 3
-        while (rig.latest_frame() is None or rig.latest_frame().index < 20) and time.monotonic() < end:
-            time.sleep(0.01)
-        assert rig.latest_frame().state.tolist() == [FRESH] * 6
+        while not streaming_fresh() and time.monotonic() < end:
+            time.sleep(0.005)
+        assert streaming_fresh(), rig.latest_frame()
         hub.drop_client()
         # the hub accepts again at once, so "lost" may last only until the next reopen: check the log
         end = time.monotonic() + 3
