@@ -47,17 +47,18 @@ def test_disk_full_mid_take_is_listed_reported_and_capture_goes_on(live_scene, s
     sim.start()
     assert bpy.ops.gaip.live_record() == {'FINISHED'}
     w = sess._writer
-    # Frames keep arriving on the rig thread while the wrapper goes in: count those written around it.
-    before = w.frames
-    monkeypatch.setattr(ext.gaip_blender.takefile, "os", FailingOs(25 * w.record_size + 7))
-    after = w.frames
+    # Frames keep arriving on the rig thread: hold the writer's lock while the wrapper goes in, so no
+    # append is half-way through a write with the real `os` (that frame would land as a 26th).
+    with w._lock:
+        before = w.frames
+        monkeypatch.setattr(ext.gaip_blender.takefile, "os", FailingOs(25 * w.record_size + 7))
     assert tick_until(lambda: rt.take_error, 3.0), "the tick did not pick up the failed take"
     monkeypatch.undo()
     assert not sess.recording and not sess.recording_failed
     path = tmp_path / "takes" / "full_001.gtake"
     assert "No space left on device" in rt.take_error and str(path) in rt.take_error
     take = ext.gaip_blender.takefile.read_take(path, strict=True)
-    assert before + 25 <= len(take) <= after + 25 and not take.complete
+    assert len(take) == before + 25 and not take.complete
     assert len(s.takes) == 1 and s.takes[0].frames == len(take) and s.takes[0].filepath == str(path)
     texts = draw_panels(bpy.context)
     assert any("No space left" in t for t in texts)

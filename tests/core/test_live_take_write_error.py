@@ -31,9 +31,11 @@ def test_disk_full_mid_take_stops_recording_and_keeps_the_take(tmp_path, monkeyp
         path = sess.record(tmp_path / "full.gtake")
         w = sess._writer
         budget = FRAMES_BEFORE * w.record_size + w.record_size // 2   # then a partial record, then ENOSPC
-        before = w.frames            # frames keep arriving on the rig thread while the wrapper goes in
-        monkeypatch.setattr(takefile, "os", FailingOs(budget, errno.ENOSPC))
-        after = w.frames
+        # Frames keep arriving on the rig thread: hold the writer's lock while the wrapper goes in, so
+        # no append is half-way through a write with the real `os`.
+        with w._lock:
+            before = w.frames
+            monkeypatch.setattr(takefile, "os", FailingOs(budget, errno.ENOSPC))
         assert wait_until(lambda: sess.recording_failed, 3.0), "the session did not notice the failed write"
         assert not sess.recording
         st = sess.status()
@@ -48,7 +50,7 @@ def test_disk_full_mid_take_stops_recording_and_keeps_the_take(tmp_path, monkeyp
             sess.record(tmp_path / "next.gtake")
 
         rec = sess.take_failed_recording() if collect == "tick" else sess.stop_recording()
-        assert before + FRAMES_BEFORE <= rec.frames <= after + FRAMES_BEFORE
+        assert rec.frames == before + FRAMES_BEFORE
         assert rec.path == path and rec.error == st["take_error"]
         assert sess.take_failed_recording() is None
         with pytest.raises(GaipError):
