@@ -74,7 +74,7 @@ class GAIP_OT_take_export(bpy.types.Operator):
             return {'CANCELLED'}
         obj = take_armature(context, action)
         if obj is None:
-            self.report({'ERROR'}, "choose an armature (Live Capture > Armature) to export the take with")
+            self.report({'ERROR'}, "choose an armature (sidebar GAIP Mocap > Live capture > Armature) to export the take with")
             return {'CANCELLED'}
         try:
             path = export_take(obj, action, self._path(context, item), scene=context.scene)

@@ -116,7 +116,14 @@ def run(args):
     baked = [r for r in results if not r.error]
     if baked:
         scene.frame_set(scene.frame_start)
-        out = save_blend(bpy, args.out)
+        try:
+            out = save_blend(bpy, args.out)
+        except Exception as exc:  # bpy raises RuntimeError("Error: cannot write ...") on a full disk etc.
+            reason = str(exc).removeprefix("Error: ").strip()
+            print(f"error: {args.out}: could not write the .blend ({reason}); {len(baked)} baked take(s) not "
+                  "saved" + (", the existing file is unchanged" if args.out.is_file() else ""),
+                  file=sys.stderr, flush=True)
+            return 1
         print(f"wrote {out}: {len(baked)} Action(s) on armature {obj.name!r}, mode {args.mode}, "
               f"model {engine.card.get('version')}")
     summary = baking.summary_lines(results)[-1]

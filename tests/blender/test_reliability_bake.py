@@ -198,7 +198,7 @@ class _BpyWithFailingSave:
         return getattr(self._real, name)
 
 
-def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_path):
+def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_path, capsys):
     """The command writes the .blend atomically: a failed save or a cancel leaves the old file as it was."""
     from gaip_blender.commands import bake as bake_cmd
     from gaip_blender.commands import blender_layer
@@ -212,8 +212,10 @@ def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_pa
     cli_baking = blender_layer.load_extension().operators.baking
     monkeypatch.setattr(cli_baking, "get_engine", lambda *a, **k: s.engine)
     monkeypatch.setattr(blender_layer, "import_bpy", lambda: _BpyWithFailingSave(bpy))
-    with pytest.raises(RuntimeError, match="No space left"):
-        bake_cmd.run(args)
+    assert bake_cmd.run(args) == 1
+    err = capsys.readouterr().err
+    assert f"error: {out}: could not write the .blend (cannot write: No space left on device)" in err
+    assert "existing file is unchanged" in err and "Traceback" not in err
     assert digest(out) == good
     assert sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".blend") == ["takes.blend"]  # no temp file
 
