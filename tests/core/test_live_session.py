@@ -167,10 +167,12 @@ def test_connect_calibrate_record_10s_stop_resolve(tmp_path, any_engine, cleanup
 
     motion_t0 = sim.phases[2][1]
     assert wait_until(lambda: sim.elapsed() > motion_t0 + 0.1, 5.0)
+    t_record = time.monotonic()
     path = sess.record(tmp_path / "take1.gtake", name="take1")
     time.sleep(10.0)
     status = sess.status()
     assert status["recording"]["frames"] > 550
+    recorded_s = time.monotonic() - t_record   # under load a sleep overshoots: count against the clock
     rec = sess.stop_recording(wait_s=1.0)
     frames = rig_frames(sess, rec.first_frame, rec.frames)
     sess.stop()
@@ -178,7 +180,7 @@ def test_connect_calibrate_record_10s_stop_resolve(tmp_path, any_engine, cleanup
 
     # the take is exactly the rig's stream, with the calibration in it
     take = read_take(path)
-    assert take.complete and abs(rec.frames - 600) <= 15
+    assert take.complete and abs(rec.frames - 60 * recorded_s) <= 15
     assert_take_is_rig_stream(take, frames)
     assert Calibration.from_dict(take.calibration).R_BS == pytest.approx(cal.R_BS)
     assert take.metadata["first_rig_frame"] == rec.first_frame and take.metadata["name"] == "take1"
