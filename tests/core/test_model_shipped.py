@@ -45,3 +45,19 @@ def test_trained_model_beats_the_rest_pose(name, ratio):
         pose = engine.solve(ori, acc, mode=mode).pose
         err = M.sequence_metrics(pose, motion.local_rots)["pos_cm"]
         assert err < ratio * baseline, (mode, err, baseline)
+
+
+def test_shipped_engine_chunks_a_long_take_within_a_tenth_of_a_degree():
+    """The engine's chunk geometry for the shipped model (the card's tuning or the defaults) against the
+    whole take in one window, on the bench's input (the example take, 3600 frames)."""
+    from gaip_blender.commands.bench import motion_frames
+    from gaip_blender.engine import Engine, chunk_plan
+    from gaip_blender.rotations import geodesic_angle
+    ori, acc = motion_frames(3600)
+    eng = Engine(threads=1)
+    assert len(chunk_plan(len(ori), eng.chunk, eng.context)) >= 2       # really chunked
+    whole = Engine(threads=1, chunk=len(ori)).solve_offline(ori, acc)
+    err = np.degrees(geodesic_angle(eng.solve_offline(ori, acc), whole))
+    assert err.mean() < 0.1, (err.mean(), err.max())
+    seams = Engine(threads=1, chunk=eng.chunk, context=0, batch=eng.batch).solve_offline(ori, acc)
+    assert np.degrees(geodesic_angle(seams, whole)).mean() > err.mean()   # the context is what does it
