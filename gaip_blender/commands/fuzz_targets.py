@@ -431,6 +431,34 @@ def gaip_seed():
     return out + gaip_line.encode_status(2, 1)
 
 
+def hipnuc_seed():
+    from ..devices import hipnuc
+
+    rng = np.random.default_rng(6)
+    out = b""
+    for k in range(4):
+        nodes = [(n, _rng_rot(rng, 1)[0], rng.normal(size=3) + [0, 0, 9.8]) for n in range(6 + k % 3)]
+        out += hipnuc.encode_nodes(nodes)
+    # a frame whose payload ends in a record this decoder does not know
+    return out + hipnuc.encode_frame(hipnuc.encode_nodes([(7, [1, 0, 0, 0], [0, 0, 9.8])])[6:] + b"\x91\x01\x02")
+
+
+def fix_hipnuc_crcs(data):
+    """Recompute the CRC of every plausible frame, so mutations reach the record parser."""
+    from ..devices import hipnuc
+
+    b, i = bytearray(data), 0
+    while i + hipnuc.HEADER_LEN <= len(b):
+        length = struct.unpack_from("<H", b, i + 2)[0]
+        end = i + hipnuc.HEADER_LEN + length
+        if bytes(b[i:i + 2]) != hipnuc.SYNC or length > hipnuc.MAX_PAYLOAD or end > len(b):
+            i += 1
+            continue
+        struct.pack_into("<H", b, i + 4, hipnuc.frame_crc(b[i:i + 4], bytes(b[i + hipnuc.HEADER_LEN:end])))
+        i = end
+    return bytes(b)
+
+
 def _feed_in_chunks(decoder, data):
     """Feed data in chunk sizes derived from the data itself (deterministic), then check samples."""
     samples, i, k = [], 0, 0
@@ -464,6 +492,12 @@ def run_gaip(data, workdir):
     _feed_in_chunks(GaipLineDecoder(), data)
 
 
+def run_hipnuc(data, workdir):
+    from ..devices.hipnuc import HipnucDecoder
+
+    _feed_in_chunks(HipnucDecoder(), data)
+
+
 TARGETS = {t.name: t for t in (
     Target("take", ".gtake", True, take_seeds, run_take, fix_take_crcs),
     Target("dip_pkl", ".pkl", False, dip_seeds, run_dip),
@@ -480,6 +514,7 @@ TARGETS = {t.name: t for t in (
     Target("model_card", ".json", True, lambda: [card_seed()], run_card),
     Target("witmotion", ".bin", False, lambda: [witmotion_seed()], run_witmotion),
     Target("gaip_line", ".txt", True, lambda: [gaip_seed()], run_gaip),
+    Target("hipnuc", ".bin", False, lambda: [hipnuc_seed()], run_hipnuc, fix_hipnuc_crcs),
 )}
 
 _SEEDS = {}

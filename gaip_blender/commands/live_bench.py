@@ -1,6 +1,6 @@
 """Latency and CPU share of the whole live path, in Blender (runs bpy in this process).
 
-  python -m gaip_blender live-bench [--protocol gaip|witmotion] [--seconds 10] [--model MODEL.onnx]
+  python -m gaip_blender live-bench [--protocol gaip|witmotion|hipnuc] [--seconds 10] [--model MODEL.onnx]
          [--no-record] [--json]
 
 The simulator streams over pseudo-terminals from a separate process (its CPU is not counted). This
@@ -32,7 +32,7 @@ P99_LIMIT_MS = 5.0
 
 
 def add_arguments(parser):
-    parser.add_argument("--protocol", choices=("gaip", "witmotion"), default="gaip")
+    parser.add_argument("--protocol", choices=("gaip", "witmotion", "hipnuc"), default="gaip")
     parser.add_argument("--seconds", type=float, default=10.0, help="measured seconds (default 10)")
     parser.add_argument("--model", type=Path, default=None, help="ONNX model, card beside it (default: shipped)")
     parser.add_argument("--no-record", action="store_true", help="do not record a take while measuring")
@@ -92,7 +92,7 @@ def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, 
             paths = [p["path"] for p in json.loads(sim.stdout.readline())["ports"]]
             PortSpec = ext.gaip_blender.devices.rig.PortSpec
             specs = ([PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)] if protocol == "witmotion"
-                     else [PortSpec(paths[0], "gaip")])
+                     else [PortSpec(paths[0], protocol)])
             sess = live.LiveSession(specs, engine=engine, calibration=cal, engine_thread=engine_thread).start()
             rt.reset()
             rt.session, rt.target = sess, obj.name

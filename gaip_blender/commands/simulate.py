@@ -1,13 +1,13 @@
 """Stream a take's six sensors over pseudo-terminals, byte-exact in a device protocol, in real time.
 
-  python -m gaip_blender simulate TAKE --protocol witmotion|gaip [--rate 60] [--drop P] [--garbage P]
+  python -m gaip_blender simulate TAKE --protocol witmotion|gaip|hipnuc [--rate 60] [--drop P] [--garbage P]
 
 TAKE: a .gtake take (or any IMU file gaip_blender.importers reads: .pkl, .mvnx, .csv) with
 calibrated orientations, or a corpus clip .npz with `ori` (T,6,3,3) and `acc` (T,6,3).
 The simulator hides a random mounting rotation per sensor and a z-up IMU world frame with a random
 heading, so the receiving side must calibrate: by default it first plays a heading hold (the pelvis
 sensor held with its axes along the model frame) and a T-pose, then the take. Prints one device
-path per port (WitMotion: one per sensor; GAIP: one hub). Ctrl-C stops.
+path per port (WitMotion: one per sensor; GAIP or HiPNUC: one hub). Ctrl-C stops.
 """
 import json
 import sys
@@ -21,7 +21,7 @@ from ..skeleton import IMU_NAMES
 
 def add_arguments(parser):
     parser.add_argument("take", type=Path, metavar="TAKE", help=".gtake / IMU file / corpus clip .npz")
-    parser.add_argument("--protocol", choices=("witmotion", "gaip"), required=True)
+    parser.add_argument("--protocol", choices=("witmotion", "gaip", "hipnuc"), required=True)
     parser.add_argument("--rate", type=float, default=60.0, help="samples per second per sensor (default 60)")
     parser.add_argument("--drop", type=float, default=0.0, metavar="P", help="probability a sample is not sent")
     parser.add_argument("--garbage", type=float, default=0.0, metavar="P",

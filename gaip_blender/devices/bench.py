@@ -1,6 +1,6 @@
 """Latency and CPU share of the live pipeline over real pseudo-terminals.
 
-  python -m gaip_blender.devices.bench [--protocol witmotion|gaip] [--seconds 10] [--model PATH]
+  python -m gaip_blender.devices.bench [--protocol witmotion|gaip|hipnuc] [--seconds 10] [--model PATH]
 
 The simulator runs as a separate process (`python -m gaip_blender simulate`), so its CPU is not
 counted. This process runs the Rig (reader threads + assembler) and, as the frame consumer, what a
@@ -63,7 +63,7 @@ def measure(protocol="gaip", seconds=10.0, model=None, settle_s=1.0):
             info = json.loads(sim.stdout.readline())
             paths = [p["path"] for p in info["ports"]]
             specs = ([PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)] if protocol == "witmotion"
-                     else [PortSpec(paths[0], "gaip")])
+                     else [PortSpec(paths[0], protocol)])
             rig = Rig(specs, tuple(f"s{i}" for i in range(6)), on_frame=consume).start()
             time.sleep(settle_s)
             n0 = len(done)
@@ -92,7 +92,7 @@ def measure(protocol="gaip", seconds=10.0, model=None, settle_s=1.0):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m gaip_blender.devices.bench", description=__doc__.split("\n")[0])
-    p.add_argument("--protocol", choices=("witmotion", "gaip"), default="gaip")
+    p.add_argument("--protocol", choices=("witmotion", "gaip", "hipnuc"), default="gaip")
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--model", default=None, help="ONNX model: include the engine's online push")
     a = p.parse_args(argv)

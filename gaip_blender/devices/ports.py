@@ -13,7 +13,7 @@ import serial.tools.list_ports
 from ..errors import DeviceError
 
 URL_SCHEMES = ("socket://", "rfc2217://", "loop://")
-DEFAULT_BAUD = {"witmotion": 115200, "gaip": 921600}
+DEFAULT_BAUD = {"witmotion": 115200, "gaip": 921600, "hipnuc": 115200}
 
 
 @dataclass(frozen=True)

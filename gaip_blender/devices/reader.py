@@ -13,11 +13,12 @@ import serial
 
 from ..errors import DeviceError
 from .gaip_line import GaipLineDecoder
+from .hipnuc import HipnucDecoder
 from .ports import DEFAULT_BAUD, open_port
 from .sample import Sample
 from .witmotion import WitMotionDecoder
 
-DECODERS = {"witmotion": WitMotionDecoder, "gaip": GaipLineDecoder}
+DECODERS = {"witmotion": WitMotionDecoder, "gaip": GaipLineDecoder, "hipnuc": HipnucDecoder}
 
 
 class PortReader:

@@ -182,7 +182,7 @@ class FrameAssembler:
 @dataclass
 class PortSpec:
     """path: device path or pyserial URL. WitMotion: `sensor` = the rig slot of its one sensor.
-    GAIP hub: `sensors` = {hub sensor id: rig slot} (default: id i -> slot i)."""
+    GAIP or HiPNUC hub: `sensors` = {hub sensor / node id: rig slot} (default: id i -> slot i)."""
     path: str
     protocol: str
     sensor: int = None

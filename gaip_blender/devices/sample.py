@@ -2,8 +2,9 @@
 
 A sample is what one sensor reported at one instant, already in SI units:
 - `quat` (w, x, y, z): rotation of the sensor frame into the sensor's *IMU world frame*
-  (v_world = R(quat) @ v_sensor). Both supported protocols use a z-up IMU world frame with an
-  arbitrary heading; calibration (gaip_blender.calibration) maps it to the SMPL frame.
+  (v_world = R(quat) @ v_sensor). Every supported protocol uses a z-up IMU world frame with an
+  arbitrary heading (HiPNUC's North-West-Up is one, heading north); calibration
+  (gaip_blender.calibration) maps it to the SMPL frame.
 - `acc`: *free* acceleration in that IMU world frame, m/s^2, gravity removed
   (acc = R(quat) @ f_sensor - g * z, where f_sensor is what the accelerometer reads: +g up at rest).
 - `t_arrival`: host clock (time.perf_counter, seconds) when the bytes that completed the sample

@@ -10,7 +10,8 @@ What real hardware does, and so does this:
 
 Timeline (seconds from start): an optional calibration phase — `hold_s` with the held sensors in
 `hold_alignment` (others resting in the T-pose), then `tpose_s` of T-pose — then the motion.
-`phases` lists them. Ports: one pty per sensor for WitMotion, one for the GAIP hub. With
+`phases` lists them. Ports: one pty per sensor for WitMotion, one for a hub (GAIP line or HiPNUC
+HI221: one binary frame per instant with every node sent then; garbage spoils that frame). With
 `link_dir`, each port is also a stable symlink there (imu0..imu5 or hub0) that unplug()/replug()
 remove and re-create, like a udev name of a USB device.
 
@@ -28,10 +29,10 @@ from ..calibration import DEFAULT_HELD, HOLD_ALIGNMENTS
 from ..rotations import (axis_angle_to_matrix, axis_rotation, matrix_to_axis_angle, matrix_to_quat, quat_to_matrix,
                          slerp)
 from ..skeleton import IMU_NAMES
-from . import gaip_line, witmotion
+from . import gaip_line, hipnuc, witmotion
 from .sample import STANDARD_GRAVITY, UP
 
-PROTOCOLS = ("witmotion", "gaip")
+PROTOCOLS = ("witmotion", "gaip", "hipnuc")
 
 
 def random_rotations(rng, n):
@@ -242,6 +243,7 @@ class Simulator:
         quat, f, r_is = self.measure(t)
         present = self.source_valid(t)
         out = b""
+        nodes = []          # HiPNUC: every node of this instant goes into one frame
         for s in self.port_sensors(port):
             gyro = np.zeros(3)
             if self._prev_r[s] is not None:
@@ -252,14 +254,22 @@ class Simulator:
                 continue
             if self.protocol == "witmotion":
                 data = witmotion.encode_sample(quat[s], f[s], gyro, quat_order=self.quat_order)
-            else:
+            elif self.protocol == "gaip":
                 t_us = int((self._hub_clock + t) * 1e6) & 0xFFFFFFFF
                 data = gaip_line.encode_sample(s, t_us, quat[s], f[s])
-            if self.garbage and self.rng.random() < self.garbage:
+            else:
+                nodes.append((s, quat[s], f[s]))
+                data = b""
+            if data and self.garbage and self.rng.random() < self.garbage:
                 data = self._spoil(data)
             self.samples_sent[s] += 1
             if self.log is not None:
                 self.log.append((t, s, quat[s], f[s]))
+            out += data
+        if nodes:
+            data = hipnuc.encode_nodes(nodes)
+            if self.garbage and self.rng.random() < self.garbage:
+                data = self._spoil(data)
             out += data
         return out
 

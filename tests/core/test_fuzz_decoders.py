@@ -1,4 +1,4 @@
-"""Fixed-seed fuzzing of the serial protocol decoders (WitMotion, GAIP line).
+"""Fixed-seed fuzzing of the serial protocol decoders (WitMotion, GAIP line, HiPNUC).
 
 A decoder sees whatever a port delivers: cut anywhere, bytes lost, line noise, another device's
 protocol. It must never raise, every sample it emits has a finite unit quaternion and finite
@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from fuzz_support import OPS, assert_contract, check_mutated, fuzz_settings
 from gaip_blender.commands.fuzz_targets import seeds
 from gaip_blender.devices.gaip_line import GaipLineDecoder
+from gaip_blender.devices.hipnuc import HipnucDecoder
 from gaip_blender.devices.witmotion import WitMotionDecoder
 
 
@@ -26,8 +27,15 @@ def test_gaip_line_mutations(seed, ops):
     check_mutated("gaip_line", seed, ops)
 
 
+@fuzz_settings(150)
+@given(st.integers(0, 9), OPS, st.booleans())
+def test_hipnuc_mutations(seed, ops, fix):
+    """fix: CRCs recomputed after mutating, so the record parser sees the damage (else the CRC does)."""
+    check_mutated("hipnuc", seed, ops, fix)
+
+
 @fuzz_settings(100)
-@given(st.binary(max_size=400), st.sampled_from(["witmotion", "gaip_line"]))
+@given(st.binary(max_size=400), st.sampled_from(["witmotion", "gaip_line", "hipnuc"]))
 def test_random_bytes(data, name):
     assert_contract(name, data)
 
@@ -36,7 +44,7 @@ def test_random_bytes(data, name):
 @given(st.lists(st.integers(1, 40), min_size=1, max_size=30))
 def test_any_chunking_gives_the_same_samples(cuts):
     """Where the port happens to cut the stream does not change what is decoded."""
-    for cls, name in ((WitMotionDecoder, "witmotion"), (GaipLineDecoder, "gaip_line")):
+    for cls, name in ((WitMotionDecoder, "witmotion"), (GaipLineDecoder, "gaip_line"), (HipnucDecoder, "hipnuc")):
         data = seeds(name)[0] * 2
         whole = cls().feed(data, 1.0)
         dec, got, i, k = cls(), [], 0, 0
