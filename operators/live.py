@@ -22,7 +22,10 @@ from . import baking, live_runtime, live_tick
 PROTOCOL_ITEMS = (
     ('GAIP', "GAIP hub (one port)", "One port carrying all six sensors in the GAIP line protocol"),
     ('WITMOTION', "WitMotion (six ports)", "Six WitMotion WT901-family sensors, one port each"),
+    ('HIPNUC', "HiPNUC HI221 hub (one port)", "One HiPNUC HI221 receiver carrying the six wireless nodes (ids 0-5)"),
 )
+# Blender enum -> devices protocol name (the hubs take one port, WitMotion one port per sensor)
+PROTOCOL_NAMES = {'GAIP': "gaip", 'WITMOTION': "witmotion", 'HIPNUC': "hipnuc"}
 ALIGNMENT_ITEMS = (
     ('model', "Axes along the body", "Held sensor: x to the performer's left, y up, z forward"),
     ('flat', "Lying flat", "Held sensor lying face up: x to the performer's right, y forward"),
@@ -50,7 +53,7 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
     protocol: bpy.props.EnumProperty(name="Protocol", items=PROTOCOL_ITEMS, default='GAIP',
                                       description="Serial protocol of the sensors")
     ports: bpy.props.StringProperty(
-        name="Ports", description="GAIP hub: one device path or URL (socket://host:port). WitMotion: six, "
+        name="Ports", description="GAIP or HiPNUC hub: one device path or URL (socket://host:port). WitMotion: six, "
         "comma-separated, in sensor order: left forearm, right forearm, left lower leg, right lower leg, head, "
         "pelvis")
     model_path: bpy.props.StringProperty(name="Model", subtype='FILE_PATH',
@@ -89,10 +92,11 @@ def port_specs(s):
     """PortSpec list from the settings; InputError naming what is wrong."""
     from ..gaip_blender.devices.rig import PortSpec
     paths = [p.strip() for p in re.split(r"[,;\n]", s.ports) if p.strip()]
-    if s.protocol == 'GAIP':
+    if s.protocol in ('GAIP', 'HIPNUC'):
         if len(paths) != 1:
-            raise InputError(f"a GAIP hub needs one port, got {len(paths)}", field="ports")
-        return [PortSpec(paths[0], "gaip")]
+            hub = "a GAIP hub" if s.protocol == 'GAIP' else "a HiPNUC hub"
+            raise InputError(f"{hub} needs one port, got {len(paths)}", field="ports")
+        return [PortSpec(paths[0], PROTOCOL_NAMES[s.protocol])]
     if len(paths) != len(IMU_NAMES):
         raise InputError(f"WitMotion needs {len(IMU_NAMES)} ports in sensor order ({', '.join(IMU_NAMES)}), "
                          f"got {len(paths)}", field="ports")
@@ -274,7 +278,7 @@ class GAIP_OT_live_simulator(bpy.types.Operator):
             return {'CANCELLED'}
         try:
             ori, acc, valid, fps = load_motion(bpy.path.abspath(s.sim_take))
-            sim = Simulator(ori, acc, fps, protocol="gaip" if s.protocol == 'GAIP' else "witmotion",
+            sim = Simulator(ori, acc, fps, protocol=PROTOCOL_NAMES[s.protocol],
                             hold_s=s.countdown_s + s.hold_s + 0.5 * s.transition_s,
                             tpose_s=0.5 * s.transition_s + s.tpose_s + 1.0, loop=True, valid=valid)
             sim.start()

@@ -11,6 +11,7 @@ PACKAGE = __package__.rpartition(".")[0]
 PROTOCOL_ITEMS = (
     ('gaip', "GAIP line", "One hub with all six sensors on one port, GAIP's text line protocol"),
     ('witmotion', "WitMotion", "WitMotion WT901 family: one sensor per port, 11-byte frames"),
+    ('hipnuc', "HiPNUC HI221", "HiPNUC HI221 hub: up to 8 wireless nodes on one port, binary frames with CRC"),
 )
 
 

@@ -218,6 +218,9 @@ def test_ports_are_checked_before_connecting(live_scene):
     s.ports = "/dev/ttyUSB0, /dev/ttyUSB1"
     with pytest.raises(RuntimeError, match="WitMotion needs 6 ports"):
         bpy.ops.gaip.live_connect()
+    s.protocol = 'HIPNUC'
+    with pytest.raises(RuntimeError, match="a HiPNUC hub needs one port, got 2"):
+        bpy.ops.gaip.live_connect()
     assert live_runtime.get().session is None
 
 
@@ -229,16 +232,19 @@ def test_sensor_rows_show_a_lost_sensor():
     assert label == "head" and text.startswith("lost") and "2.5 s ago" in text and icon == 'ERROR'
 
 
-def test_simulator_button_streams_a_take_to_connect_to(live_scene):
+@pytest.mark.parametrize("protocol", ['GAIP', 'HIPNUC'])
+def test_simulator_button_streams_a_take_to_connect_to(live_scene, protocol):
     import os
     from pathlib import Path
     scene, obj = live_scene
     s = scene.gaip_live
+    s.protocol = protocol
     s.sim_take = str(Path(EXAMPLE).resolve())
     assert bpy.ops.gaip.live_simulator() == {'FINISHED'}
     rt = live_runtime.get()
     sim = rt.simulator
-    assert sim is not None and s.ports == sim.paths[0] and os.path.exists(sim.paths[0])
+    assert sim is not None and sim.protocol == protocol.lower()
+    assert s.ports == sim.paths[0] and os.path.exists(sim.paths[0])
     assert bpy.ops.gaip.live_connect() == {'FINISHED'}
     assert live_runtime.get().simulator is sim        # connecting keeps the simulator running
     sess = live_runtime.get().session

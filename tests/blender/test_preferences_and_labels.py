@@ -64,7 +64,7 @@ def test_preferences_hold_model_protocol_port_fps_and_take_folder(extension):
     for name in ("model_file", "protocol", "port", "fps", "take_folder"):
         assert name in rna, name
     assert rna["model_file"].subtype == 'FILE_PATH' and rna["take_folder"].subtype == 'DIR_PATH'
-    assert {i.identifier for i in rna["protocol"].enum_items} == {"gaip", "witmotion"}
+    assert {i.identifier for i in rna["protocol"].enum_items} == {"gaip", "witmotion", "hipnuc"}
     from gaip_blender.devices.reader import DECODERS
     assert {i.identifier for i in rna["protocol"].enum_items} == set(DECODERS)
     # enabled as an add-on, the preferences are found and keep values
