@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.gaip-requirements
 
-.PHONY: demo test build venv venv42 clean
+.PHONY: demo test build venv venv42 venv45 clean
 
 venv: $(STAMP)
 
@@ -19,16 +19,24 @@ $(STAMP): requirements.txt
 	$(PY) -m pip install --quiet -r requirements.txt
 	@cp requirements.txt $(STAMP)
 
-# Blender 4.2 LTS check: a second venv with bpy 4.2.x (~1 GB); tests/blender/test_blender_42.py runs
-# the keyframing, pose, retarget, mannequin and bake checks under it when it exists (~10 s).
+# Blender LTS checks: a venv per LTS release with its bpy (~1 GB each); tests/blender/test_blender_lts.py
+# runs the keyframing, pose, retarget, mannequin and bake checks under each one that exists (~10 s each).
 VENV42 ?= .venv42
+VENV45 ?= .venv45
+LTS_PKGS = numpy==1.26.4 onnxruntime==1.32.0 pyserial==3.5 pytest==9.2.0 hypothesis==6.173.2
 venv42: $(VENV42)/.gaip-bpy42
+venv45: $(VENV45)/.gaip-bpy45
 
 $(VENV42)/.gaip-bpy42:
 	@command -v $(PYTHON) >/dev/null || { echo "$(PYTHON) not found: bpy 4.2 needs Python 3.11"; exit 1; }
 	@[ -x "$(VENV42)/bin/python" ] || $(PYTHON) -m venv $(VENV42)
-	$(VENV42)/bin/python -m pip install --quiet "bpy==4.2.*" numpy==1.26.4 onnxruntime==1.32.0 pyserial==3.5 \
-	  pytest==9.2.0 hypothesis==6.173.2
+	$(VENV42)/bin/python -m pip install --quiet bpy==4.2.23 $(LTS_PKGS)
+	@touch $@
+
+$(VENV45)/.gaip-bpy45:
+	@command -v $(PYTHON) >/dev/null || { echo "$(PYTHON) not found: bpy 4.5 needs Python 3.11"; exit 1; }
+	@[ -x "$(VENV45)/bin/python" ] || $(PYTHON) -m venv $(VENV45)
+	$(VENV45)/bin/python -m pip install --quiet bpy==4.5.15 $(LTS_PKGS)
 	@touch $@
 
 build: $(STAMP)
@@ -37,8 +45,8 @@ build: $(STAMP)
 demo: build
 	$(PY) scripts/demo.py --dist dist --out out/demo.blend
 
-# The suite includes the Blender 4.2 LTS checks, so `make test` also prepares $(VENV42).
-test: $(STAMP) venv42
+# The suite includes the Blender 4.2 and 4.5 LTS checks, so `make test` also prepares their venvs.
+test: $(STAMP) venv42 venv45
 	$(PY) -m pytest
 
 clean:

@@ -5,9 +5,11 @@ curve in bulk (`keyframe_points.add(n)` + `foreach_set("co", ...)`), which is ~3
 `pose_bone.keyframe_insert` for mocap-sized data, and it knows both Action APIs:
 
 - Blender 4.4+ (required in 5.0, where Action.fcurves is gone): slotted actions. A slot is added
-  for the object, the F-curves go into that slot's channelbag
-  (`bpy_extras.anim_utils.action_ensure_channelbag_for_slot`), and `animation_data.action_slot`
-  is set.
+  for the object, the F-curves go into that slot's channelbag (5.0:
+  `bpy_extras.anim_utils.action_ensure_channelbag_for_slot`; 4.4/4.5 lack that helper, so the
+  layer, keyframe strip and `strip.channelbag(slot, ensure=True)` are made here), and
+  `animation_data.action_slot` is set. (4.4/4.5 still accept the legacy `action.fcurves`, but that
+  makes a "Legacy Slot" that assigning the Action does not bind: the bones would not move.)
 - Blender 4.2 / 4.3: the legacy `action.fcurves.new(data_path, index=, action_group=)`.
 
 Replacing is atomic: the new keys are written into a fresh Action first; only when that succeeded is
@@ -25,13 +27,26 @@ LOC_PATH = 'pose.bones["{}"].location'
 
 
 def _is_slotted(action):
-    if not hasattr(action, "slots"):
-        return False
-    try:
-        from bpy_extras import anim_utils
-    except ImportError:
-        return False
-    return hasattr(anim_utils, "action_ensure_channelbag_for_slot")
+    return hasattr(action, "slots") and hasattr(action, "layers")
+
+
+def _ensure_channelbag(action, slot):
+    from bpy_extras import anim_utils
+    if hasattr(anim_utils, "action_ensure_channelbag_for_slot"):  # 5.0
+        return anim_utils.action_ensure_channelbag_for_slot(action, slot)
+    layer = action.layers[0] if len(action.layers) else action.layers.new("Layer")
+    strip = layer.strips[0] if len(layer.strips) else layer.strips.new(type='KEYFRAME')
+    return strip.channelbag(slot, ensure=True)
+
+
+def _channelbag(action, slot):
+    """The slot's channelbag or None (any Blender with slotted actions)."""
+    for layer in action.layers:
+        for strip in layer.strips:
+            bag = strip.channelbag(slot)
+            if bag is not None:
+                return bag
+    return None
 
 
 class _CurveWriter:
@@ -41,13 +56,23 @@ class _CurveWriter:
         self.action = action
         self.slot = None
         if _is_slotted(action):
-            from bpy_extras import anim_utils
             self.slot = action.slots.new(id_type='OBJECT', name=obj.name)
-            self._bag = anim_utils.action_ensure_channelbag_for_slot(action, self.slot)
-            self._new = lambda path, i, group: self._bag.fcurves.new(path, index=i, group_name=group)
+            self._bag = _ensure_channelbag(action, self.slot)
+            self._groups = {}
+            self._new = self._new_in_bag
         else:
             action.id_root = 'OBJECT'
             self._new = lambda path, i, group: action.fcurves.new(path, index=i, action_group=group)
+
+    def _new_in_bag(self, path, index, group):
+        try:
+            return self._bag.fcurves.new(path, index=index, group_name=group)
+        except TypeError:  # 4.4/4.5: no group_name; the group is made and set here
+            fc = self._bag.fcurves.new(path, index=index)
+            if group not in self._groups:
+                self._groups[group] = self._bag.groups.new(group)
+            fc.group = self._groups[group]
+            return fc
 
     def curve(self, data_path, index, group, frames, values, interpolation):
         fc = self._new(data_path, index, group)
@@ -160,9 +185,11 @@ def write_pose_action(obj, action_name, bone_quats, frames, root_locations=None,
 def action_bone_quats(action, bone_names, frames, obj=None):
     """Read back (T,4) quaternions per bone by evaluating the action's F-curves (for checks/tools)."""
     if _is_slotted(action):
-        from bpy_extras import anim_utils
         slot = obj.animation_data.action_slot if obj is not None else action.slots[0]
-        curves = anim_utils.action_get_channelbag_for_slot(action, slot).fcurves
+        bag = _channelbag(action, slot) if slot is not None else None
+        if bag is None:
+            raise InputError(f"action {action.name!r} has no curves for the object's slot", field="action_slot")
+        curves = bag.fcurves
     else:
         curves = action.fcurves
     out = {}

@@ -1,10 +1,10 @@
-"""Run by test_blender_42.py under the bpy 4.2 venv (not a pytest module):
+"""Run by test_blender_lts.py under an LTS bpy venv (not a pytest module):
 
-    .venv42/bin/python tests/blender/bake42_check.py MODEL.onnx TAKE.gtake
+    .venv42/bin/python tests/blender/bake_lts_check.py MODEL.onnx TAKE.gtake
 
 Bakes the take with the extension's own bake path onto a new SMPL armature, then compares Blender's
 evaluated pose-bone heads with numpy FK of the engine's solve. Prints one line
-BAKE42 {"bpy": ..., "frames": ..., "action": ..., "max_head_error_m": ...}.
+BAKE_LTS {"bpy": ..., "frames": ..., "action": ..., "max_head_error_m": ...}.
 """
 import json
 import sys
@@ -30,7 +30,7 @@ def main(model, take):
     engine = baking.get_engine(model)
     res = baking.bake_file(scene, take, engine, "offline", lambda: baking.new_armature(scene))
     if res.error:
-        print("BAKE42 " + json.dumps({"error": res.error}))
+        print("BAKE_LTS " + json.dumps({"error": res.error}))
         return 1
     obj = bpy.data.objects[res.armature]
     solved = baking.solve_take(take, engine, "offline")
@@ -42,7 +42,7 @@ def main(model, take):
         ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
         heads = np.array([np.array(ev.pose.bones[n].head) for n in amap.names])
         worst = max(worst, float(np.abs(heads - smpl_to_blender(pos[t])).max()))
-    print("BAKE42 " + json.dumps({"bpy": bpy.app.version_string, "frames": res.frames, "action": res.action,
+    print("BAKE_LTS " + json.dumps({"bpy": bpy.app.version_string, "frames": res.frames, "action": res.action,
                                   "max_head_error_m": worst}))
     ext.unregister()
     return 0
@@ -52,4 +52,4 @@ if __name__ == "__main__":
     import os
     code = main(sys.argv[1], sys.argv[2])
     sys.stdout.flush()
-    os._exit(code)  # bpy 4.2 may crash in its interpreter-exit teardown (see test_blender_42.py)
+    os._exit(code)  # bpy 4.2 may crash in its interpreter-exit teardown (see test_blender_lts.py)
