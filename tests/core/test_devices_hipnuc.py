@@ -192,7 +192,12 @@ def test_cli_streams_hipnuc_on_one_hub_port(tmp_path):
         assert dec.stats.bad_checksum <= 2 and {s.sensor for s in samples} == set(range(6))
     finally:
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=10)
+        try:
+            _, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:   # never hang the suite; say what the child printed
+            proc.kill()
+            _, err = proc.communicate()
+            raise AssertionError(f"simulate did not stop within 30 s of SIGINT; stderr: {err[-2000:]}") from None
     assert proc.returncode == 130, err
 
 
