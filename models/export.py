@@ -131,7 +131,19 @@ def main(argv=None):
                          "checkpoint and rewrite its card")
     ap.add_argument("--torch-graph", action="store_true",
                     help="export with torch.onnx.export instead of the lean graph (models/lean_graph.py)")
+    ap.add_argument("--inference", metavar="CHUNK,CONTEXT,BATCH",
+                    help="offline chunk geometry for the engine, written to the card's inference block "
+                         "(default: none, the engine's defaults; choose it with python -m models.chunk_sweep)")
     args = ap.parse_args(argv)
+    inference = None
+    if args.inference:
+        try:
+            chunk, context, batch = (int(v) for v in args.inference.split(","))
+        except ValueError:
+            raise SystemExit(f"--inference {args.inference!r}: expected three integers CHUNK,CONTEXT,BATCH") from None
+        if chunk < 1 or context < 0 or batch < 1:
+            raise SystemExit(f"--inference {args.inference!r}: chunk and batch must be >= 1, context >= 0")
+        inference = {"chunk": chunk, "context": context, "batch": batch}
 
     from gaip_blender.model_card import write_card
     torch.set_num_threads(2)
@@ -168,6 +180,8 @@ def main(argv=None):
                    "parity_max_abs_diff": par,
                    "graph": "models/lean_graph.py" if producer == "models.lean_graph" else "torch.onnx.export"},
     }
+    if inference is not None:
+        extra["inference"] = inference
     if args.card_only and card_path.is_file():      # keep the record of the command that wrote the .onnx
         old = json.loads(card_path.read_text()).get("export", {})
         extra["export"]["onnx_written_by"] = old.get("onnx_written_by", old.get("command"))

@@ -126,15 +126,19 @@ def best_of(fn, reps):
     return best
 
 
-def bench_offline(engine, graph, frames, reps):
+def bench_offline(engine, graph, frames, rounds):
+    """Best time of each side over `rounds` alternating rounds (engine twice, PyTorch once a round),
+    so that both sides sample the same stretches of a shared machine's load."""
     import torch
     ori, acc = motion_frames(frames)
-    engine.solve_offline(ori[:600], acc[:600])
-    t_engine = best_of(lambda: engine.solve_offline(ori, acc), reps)
     o, a = torch.from_numpy(ori[None]), torch.from_numpy(acc[None])
+    engine.solve_offline(ori[:600], acc[:600])
+    t_engine = t_torch = np.inf
     with torch.no_grad():
         graph(o[:, :200], a[:, :200])
-        t_torch = best_of(lambda: graph(o, a), max(1, reps - 1))
+        for _ in range(rounds):
+            t_engine = min(t_engine, best_of(lambda: engine.solve_offline(ori, acc), 2))
+            t_torch = min(t_torch, best_of(lambda: graph(o, a), 1))
     return frames / t_engine, frames / t_torch
 
 
@@ -249,7 +253,7 @@ def run(args):
         engine, graph, note = load_sides(args.model, tmp, log)
         log(f"weights: {note}")
         log(f"engine: onnxruntime 1 thread, chunk {engine.chunk} + context {engine.context}, batch {engine.batch}")
-        off, off_ref = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 3)
+        off, off_ref = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 4)
         paper = None if quick else paper_width_fps(3600)
         p50, p99, ref50, ref99, cpu99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)

@@ -14,6 +14,7 @@ from models.data import synthetic_clip  # noqa: E402
 from models.export import OPSET, export_onnx, ort_session, random_inputs  # noqa: E402
 from models.export import main as export_main  # noqa: E402
 from models.graph import InferenceGraph  # noqa: E402
+from onnx_fixture import tiny_model  # noqa: E402,F401 (a fixture)
 from models.normalisation import normalise  # noqa: E402
 from models.regressor import build_model  # noqa: E402
 
@@ -97,7 +98,25 @@ def test_export_cli_writes_a_card_the_engine_accepts(tmp_path):
     assert train_main(["--config", "models/configs/tiny.json", "--synthetic", "2", "--out", str(run),
                        "--steps", "2"]) == 0
     out = tmp_path / "gaip.onnx"
-    assert export_main(["--checkpoint", str(run / "best.pt"), "--out", str(out), "--no-metrics"]) == 0
+    assert export_main(["--checkpoint", str(run / "best.pt"), "--out", str(out), "--no-metrics",
+                        "--inference", "600,32,3"]) == 0
     card, _ = verify_model(out, tmp_path / "gaip.json")
     assert card["training"]["config"]["name"] == "tiny" and card["opset"] == OPSET
     assert max(card["export"]["parity_max_abs_diff"].values()) < 1e-4
+    from gaip_blender.engine import Engine
+    eng = Engine(out)                                        # the card's geometry reaches the engine
+    assert (eng.chunk, eng.context, eng.batch) == (600, 32, 3) == tuple(card["inference"].values())
+    with pytest.raises(SystemExit, match="three integers"):
+        export_main(["--checkpoint", str(run / "best.pt"), "--out", str(out), "--no-metrics", "--inference", "600,32"])
+
+
+def test_chunk_sweep_recommends_a_geometry_within_its_limit(tiny_model, capsys):
+    from models.chunk_sweep import main as sweep_main
+    assert sweep_main(["--onnx", str(tiny_model[0]), "--cache", "", "--rounds", "1", "--limit-deg", "0.1"]) == 0
+    out = capsys.readouterr().out
+    rows = [ln.split() for ln in out.splitlines() if ln[:6].strip().isdigit()]
+    assert len(rows) >= 5 and all(float(r[4]) >= 0 for r in rows)
+    rec = [ln for ln in out.splitlines() if ln.startswith("recommended: --inference ")]
+    chunk, context, batch = (int(v) for v in rec[0].split()[2].split(","))
+    row = next(r for r in rows if (int(r[0]), int(r[1]), int(r[2])) == (chunk, context, batch))
+    assert float(row[4]) < 0.1                                # what it recommends is within the limit
