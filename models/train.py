@@ -254,7 +254,7 @@ def load_data(cfg, args):
     return train, val, str(cache)
 
 
-def main(argv=None):
+def _train(argv=None):
     ap = argparse.ArgumentParser(prog="python -m models.train", description=__doc__.split("\n")[0])
     ap.add_argument("--config", required=True)
     ap.add_argument("--out", help="output folder (default runs/<config name>)")
@@ -404,6 +404,19 @@ def main(argv=None):
     print(f"[{cfg['name']}] done: {step} steps in {elapsed / 60:.1f} min; best val pos {best:.2f} cm",
           flush=True)
     return 0
+
+
+
+def main(argv=None):
+    """Train; SIGINT/SIGTERM stop after the current step (checkpointed). The caller's handlers are
+    restored afterwards, so an in-process run (tests) does not leave them behind."""
+    previous = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        return _train(argv)
+    finally:
+        for s, handler in previous.items():
+            if handler is not None:
+                signal.signal(s, handler)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ so tests never read or write the developer's own Blender preferences or extensio
 """
 import importlib.util
 import os
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -35,6 +36,13 @@ def load_extension_package():
             del sys.modules[name]
         raise
     return module
+
+
+def default_sigint():
+    """Popen preexec_fn for tests that Ctrl-C a child: SIGINT back to its default in the child. A suite
+    started as a background job of a non-interactive shell (CI runners, `nohup ... &`) inherits SIGINT
+    ignored, and a Python started with SIGINT ignored never raises KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="session")

@@ -19,6 +19,7 @@ from gaip_blender.devices.simulator import Simulator
 from gaip_blender.rotations import axis_angle_to_quat, geodesic_angle, quat_to_matrix
 from gaip_blender.skeleton import IMU_NAMES
 from test_calibration import smooth_motion
+from conftest import default_sigint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 ACC_STEP = hipnuc.ACC_LSB_G * 9.80665          # m/s^2 per LSB
@@ -178,7 +179,8 @@ def test_cli_streams_hipnuc_on_one_hub_port(tmp_path):
     np.savez(clip, ori=ori, acc=acc)
     cmd = [sys.executable, "-m", "gaip_blender", "simulate", str(clip), "--protocol", "hipnuc", "--json",
            "--seed", "4", "--no-calibration-phase", "--loop"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
     try:
         info = json.loads(proc.stdout.readline())
         assert info["protocol"] == "hipnuc" and [p["label"] for p in info["ports"]] == ["hub"]

@@ -93,10 +93,13 @@ def test_normalisation_removes_a_global_rotation():
 
 
 def test_export_cli_writes_a_card_the_engine_accepts(tmp_path):
+    import signal
     from models.train import main as train_main
     run = tmp_path / "run"
+    handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     assert train_main(["--config", "models/configs/tiny.json", "--synthetic", "2", "--out", str(run),
                        "--steps", "2"]) == 0
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers  # given back
     out = tmp_path / "gaip.onnx"
     assert export_main(["--checkpoint", str(run / "best.pt"), "--out", str(out), "--no-metrics",
                         "--inference", "600,32,3"]) == 0

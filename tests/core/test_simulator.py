@@ -19,6 +19,7 @@ from gaip_blender.skeleton import IMU_NAMES
 from gaip_blender.takefile import TakeWriter, identity_calibration
 from gaip_blender.rotations import matrix_to_quat
 from test_calibration import smooth_motion
+from conftest import default_sigint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -35,7 +36,8 @@ def test_cli_streams_a_take_that_calibrates_back_to_the_hidden_truth(tmp_path):
     ori, acc = write_take(take)
     cmd = [sys.executable, "-m", "gaip_blender", "simulate", str(take), "--protocol", "gaip", "--json",
            "--seed", "7", "--hold-s", "1", "--tpose-s", "1"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
     try:
         info = json.loads(proc.stdout.readline())
         assert [p["label"] for p in info["ports"]] == ["hub"]
