@@ -1,7 +1,7 @@
 """Soak: a long simulated live session (six sensors at 60 Hz over pseudo-terminals, drop-outs, garbage
 bursts) received by the real pipeline (PortReader threads -> Rig -> TakeWriter), with a loss ledger.
 
-  python -m gaip_blender soak [--minutes 30] [--speed 10] [--protocol gaip|witmotion] [--model M.onnx]
+  python -m gaip_blender soak [--minutes 30] [--speed 10] [--protocol gaip|witmotion|hipnuc] [--model M.onnx]
   python -m gaip_blender soak --batch-bake 200 [--frames 300] [--model M.onnx] [--drop-actions]
                                  (batch-bake soak instead: gaip_blender/commands/soak_batch.py)
 
@@ -41,7 +41,7 @@ BURST_EVERY_S, BURST_FOR_S, BURST_GARBAGE = 90.0, 1.0, 0.3
 def add_arguments(parser):
     parser.add_argument("--minutes", type=float, default=30.0, help="session length in minutes (default 30)")
     parser.add_argument("--speed", type=float, default=10.0, help="time compression (default 10)")
-    parser.add_argument("--protocol", choices=("gaip", "witmotion"), default="gaip")
+    parser.add_argument("--protocol", choices=("gaip", "witmotion", "hipnuc"), default="gaip")
     parser.add_argument("--drop", type=float, default=0.005, help="per-sample drop probability (default 0.005)")
     parser.add_argument("--garbage", type=float, default=0.002, help="per-sample garbage probability")
     parser.add_argument("--model", type=Path, default=None, help="also push every frame into the engine's stream")
@@ -110,7 +110,9 @@ def _simulator_main(conn, cfg):
                 k = next(i for i in range(len(data)) if data[i] != out[i])
                 # a WitMotion sample is 0x51 acc, 0x52 gyro, [0x53 angles], 0x59 quat frames of 11 bytes:
                 # a corrupted gyro or angle frame costs nothing, the acc or quat frame costs the sample
-                if self.protocol != "witmotion" or k < 11 or k >= len(data) - 11:
+                if self.protocol == "hipnuc":      # one CRC'd frame carries every node: all are lost
+                    self.corrupted += data[7] if len(data) > 7 else 1
+                elif self.protocol != "witmotion" or k < 11 or k >= len(data) - 11:
                     self.corrupted += 1
             return out
 
@@ -233,7 +235,7 @@ def soak(minutes=30.0, speed=10.0, protocol="gaip", drop=0.005, garbage=0.002, m
             stream.push(eye, zero, valid)
 
     specs = ([PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(info["paths"])] if protocol == "witmotion"
-             else [PortSpec(info["paths"][0], "gaip")])
+             else [PortSpec(info["paths"][0], protocol)])
     # hold and keep the same number of frames as a real-time session (0.1 s and 10 s at 60 Hz)
     rig = Rig(specs, IMU_NAMES, fps=fps, hold_s=0.1 / speed, keep_s=10.0 / speed, on_frame=on_frame)
     rig.start()
@@ -279,7 +281,7 @@ def soak(minutes=30.0, speed=10.0, protocol="gaip", drop=0.005, garbage=0.002, m
         "unread_in_pty_at_unplug": math.ceil(sim["unread_at_unplug_bytes"] / per_sample),
         "stale_on_reopen": math.ceil(stale.bytes / per_sample),
         "pty_overflow": math.ceil(sim["pty_overflow_bytes"] / per_sample) + sim["pty_overflows"],
-        "partial_at_reconnect": reconnects * (6 if protocol == "gaip" else 1),
+        "partial_at_reconnect": reconnects * (1 if protocol == "witmotion" else 6),
     }
     lost = on_wire - received
     take = read_take(take_path)

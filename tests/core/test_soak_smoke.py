@@ -1,11 +1,15 @@
 """The soak command's machinery on a 12-session-second run at speed 4 (~3 s): the ledger adds up,
 every emitted frame is recorded, the take reads back intact. The real figures come from
 `python -m gaip_blender soak` (docs/reliability.md)."""
+import pytest
+
 from gaip_blender.commands.soak import report, soak
 
 
-def test_short_soak_ledger_adds_up():
-    r = soak(minutes=0.2, speed=4, progress=lambda line: None)
+@pytest.mark.parametrize("protocol", ["gaip", "hipnuc"])
+def test_short_soak_ledger_adds_up(protocol):
+    r = soak(minutes=0.2, speed=4, protocol=protocol, progress=lambda line: None)
+    assert r["protocol"] == protocol
     s, f = r["samples"], r["frames"]
     assert s["on_wire"] > 0.9 * 12 * 60 * 6 * 0.9
     assert s["lost"] == sum(s["explained"].values()) + s["unexplained"]
