@@ -406,7 +406,6 @@ def _train(argv=None):
     return 0
 
 
-
 def main(argv=None):
     """Train; SIGINT/SIGTERM stop after the current step (checkpointed). The caller's handlers are
     restored afterwards, so an in-process run (tests) does not leave them behind."""

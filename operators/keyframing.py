@@ -39,16 +39,6 @@ def _ensure_channelbag(action, slot):
     return strip.channelbag(slot, ensure=True)
 
 
-def _channelbag(action, slot):
-    """The slot's channelbag or None (any Blender with slotted actions)."""
-    for layer in action.layers:
-        for strip in layer.strips:
-            bag = strip.channelbag(slot)
-            if bag is not None:
-                return bag
-    return None
-
-
 class _CurveWriter:
     """Creates F-curves on an action with whichever API this Blender has."""
 
@@ -185,8 +175,9 @@ def write_pose_action(obj, action_name, bone_quats, frames, root_locations=None,
 def action_bone_quats(action, bone_names, frames, obj=None):
     """Read back (T,4) quaternions per bone by evaluating the action's F-curves (for checks/tools)."""
     if _is_slotted(action):
+        from bpy_extras import anim_utils
         slot = obj.animation_data.action_slot if obj is not None else action.slots[0]
-        bag = _channelbag(action, slot) if slot is not None else None
+        bag = anim_utils.action_get_channelbag_for_slot(action, slot)  # None for a None slot
         if bag is None:
             raise InputError(f"action {action.name!r} has no curves for the object's slot", field="action_slot")
         curves = bag.fcurves
