@@ -90,17 +90,17 @@ def settings(context):
 
 def port_specs(s):
     """PortSpec list from the settings; InputError naming what is wrong."""
-    from ..gaip_blender.devices.rig import PortSpec
+    from ..gaip_blender.devices.rig import specs_for_ports
     paths = [p.strip() for p in re.split(r"[,;\n]", s.ports) if p.strip()]
     if s.protocol in ('GAIP', 'HIPNUC'):
         if len(paths) != 1:
             hub = "a GAIP hub" if s.protocol == 'GAIP' else "a HiPNUC hub"
             raise InputError(f"{hub} needs one port, got {len(paths)}", field="ports")
-        return [PortSpec(paths[0], PROTOCOL_NAMES[s.protocol])]
+        return specs_for_ports(PROTOCOL_NAMES[s.protocol], paths)
     if len(paths) != len(IMU_NAMES):
         raise InputError(f"WitMotion needs {len(IMU_NAMES)} ports in sensor order ({', '.join(IMU_NAMES)}), "
                          f"got {len(paths)}", field="ports")
-    return [PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)]
+    return specs_for_ports("witmotion", paths)
 
 
 def prefill_from_preferences(s):

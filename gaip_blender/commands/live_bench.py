@@ -90,9 +90,7 @@ def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, 
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         try:
             paths = [p["path"] for p in json.loads(sim.stdout.readline())["ports"]]
-            PortSpec = ext.gaip_blender.devices.rig.PortSpec
-            specs = ([PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)] if protocol == "witmotion"
-                     else [PortSpec(paths[0], protocol)])
+            specs = ext.gaip_blender.devices.rig.specs_for_ports(protocol, paths)
             sess = live.LiveSession(specs, engine=engine, calibration=cal, engine_thread=engine_thread).start()
             rt.reset()
             rt.session, rt.target = sess, obj.name

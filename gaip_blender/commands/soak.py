@@ -199,7 +199,7 @@ class StaleCounter:
 def soak(minutes=30.0, speed=10.0, protocol="gaip", drop=0.005, garbage=0.002, model=None, out=None, seed=0,
          progress=print):
     from ..devices import reader as reader_mod
-    from ..devices.rig import FRESH, PortSpec, Rig
+    from ..devices.rig import FRESH, Rig, specs_for_ports
     from ..skeleton import IMU_NAMES
     from ..takefile import TakeWriter, read_take
 
@@ -234,8 +234,7 @@ def soak(minutes=30.0, speed=10.0, protocol="gaip", drop=0.005, garbage=0.002, m
         if stream is not None:
             stream.push(eye, zero, valid)
 
-    specs = ([PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(info["paths"])] if protocol == "witmotion"
-             else [PortSpec(info["paths"][0], protocol)])
+    specs = specs_for_ports(protocol, info["paths"])
     # hold and keep the same number of frames as a real-time session (0.1 s and 10 s at 60 Hz)
     rig = Rig(specs, IMU_NAMES, fps=fps, hold_s=0.1 / speed, keep_s=10.0 / speed, on_frame=on_frame)
     rig.start()

@@ -34,7 +34,7 @@ def _clip(path, seconds):
 
 def measure(protocol="gaip", seconds=10.0, model=None, settle_s=1.0):
     from ..calibration import Calibration
-    from .rig import PortSpec, Rig
+    from .rig import Rig, specs_for_ports
 
     stream = None
     if model:
@@ -62,8 +62,7 @@ def measure(protocol="gaip", seconds=10.0, model=None, settle_s=1.0):
         try:
             info = json.loads(sim.stdout.readline())
             paths = [p["path"] for p in info["ports"]]
-            specs = ([PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)] if protocol == "witmotion"
-                     else [PortSpec(paths[0], protocol)])
+            specs = specs_for_ports(protocol, paths)
             rig = Rig(specs, tuple(f"s{i}" for i in range(6)), on_frame=consume).start()
             time.sleep(settle_s)
             n0 = len(done)

@@ -197,6 +197,13 @@ class PortSpec:
         return dict(self.sensors) if self.sensors is not None else {i: i for i in range(n_slots)}
 
 
+def specs_for_ports(protocol, paths):
+    """PortSpecs for ports in sensor order: WitMotion one port per rig slot, a hub (gaip, hipnuc) one port."""
+    if protocol == "witmotion":
+        return [PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)]
+    return [PortSpec(paths[0], protocol)]
+
+
 class Rig:
     def __init__(self, ports, sensor_labels=IMU_NAMES, fps=60.0, hold_s=0.1, keep_s=10.0, on_frame=None,
                  clock=time.perf_counter, reopen_interval=0.2):

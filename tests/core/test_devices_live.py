@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from gaip_blender.devices.rig import FRESH, MISSING, PortSpec, Rig
+from gaip_blender.devices.rig import FRESH, MISSING, Rig, specs_for_ports
 from gaip_blender.devices.simulator import Simulator
 from gaip_blender.rotations import geodesic_angle, quat_to_matrix
 from gaip_blender.skeleton import IMU_NAMES
@@ -13,9 +13,7 @@ from test_calibration import smooth_motion
 
 
 def specs(sim):
-    if sim.protocol == "witmotion":
-        return [PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(sim.paths)]
-    return [PortSpec(sim.paths[0], "gaip")]
+    return specs_for_ports(sim.protocol, sim.paths)
 
 
 def wait_for(cond, timeout=3.0):

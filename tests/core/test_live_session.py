@@ -11,7 +11,7 @@ import pytest
 
 from onnx_fixture import tiny_model  # noqa: F401  (session fixture)
 from gaip_blender.calibration import Calibration
-from gaip_blender.devices.rig import MISSING, PortSpec
+from gaip_blender.devices.rig import MISSING, specs_for_ports
 from gaip_blender.devices.sample import free_acceleration
 from gaip_blender.devices.simulator import Simulator
 from gaip_blender.engine import Engine
@@ -42,9 +42,7 @@ def dance(repeat=2):
 
 
 def specs(sim):
-    if sim.protocol == "witmotion":
-        return [PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(sim.paths)]
-    return [PortSpec(sim.paths[0], "gaip")]
+    return specs_for_ports(sim.protocol, sim.paths)
 
 
 def truth_calibration(sim):
