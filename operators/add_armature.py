@@ -1,7 +1,7 @@
 """Operator "Add SMPL armature" (gaip.add_smpl_armature)."""
 import bpy
 
-from .armature import SCHEME_ITEMS, build_smpl_armature
+from .armature import SCHEME_ITEMS, build_smpl_armature, select_only
 from .mannequin import build_mannequin
 
 
@@ -26,10 +26,7 @@ class GAIP_OT_add_smpl_armature(bpy.types.Operator):
                                   self.scheme, location=context.scene.cursor.location.copy())
         if self.mannequin:
             build_mannequin(obj)
-        for other in context.selected_objects:
-            other.select_set(False)
-        obj.select_set(True)
-        context.view_layer.objects.active = obj
+        select_only(context, obj)
         self.report({'INFO'}, f"Added SMPL armature {obj.name!r}")
         return {'FINISHED'}
 

@@ -18,6 +18,14 @@ SCHEME_ITEMS = (
 )
 
 
+def select_only(context, obj):
+    """Deselect everything else; obj selected and active (after adding or baking onto it)."""
+    for other in context.selected_objects:
+        other.select_set(False)
+    obj.select_set(True)
+    context.view_layer.objects.active = obj
+
+
 def build_smpl_armature(collection, name="SMPL", scheme="smpl", location=(0.0, 0.0, 0.0), joints=None):
     """Create a 24-bone armature object at SMPL's neutral rest joints (z-up), linked to collection.
 

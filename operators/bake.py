@@ -8,7 +8,7 @@ from bpy_extras.io_utils import ImportHelper
 
 from ..gaip_blender.errors import GaipError
 from . import baking
-from .armature import SCHEME_ITEMS
+from .armature import SCHEME_ITEMS, select_only
 
 MODE_ITEMS = (
     ('OFFLINE', "Offline (bidirectional, best quality)",
@@ -56,10 +56,7 @@ def run_bake(op, context, paths, bvh_dir=None):
     for r in failed:
         op.report({'WARNING'}, r.error or r.bvh_error)
     if obj is not None and any(not r.error for r in results):
-        for other in context.selected_objects:
-            other.select_set(False)
-        obj.select_set(True)
-        context.view_layer.objects.active = obj
+        select_only(context, obj)
         context.scene.frame_set(context.scene.frame_start)
     if not any(not r.error for r in results):
         op.report({'ERROR'}, results[0].error if len(results) == 1 else lines[-1])

@@ -12,7 +12,7 @@ import numpy as np
 from ..gaip_blender.blender_space import smpl_to_blender
 from ..gaip_blender.errors import GaipError
 from ..gaip_blender.smpl_body import NUM_BETAS, load_smpl_body, shaped
-from .armature import SCHEME_ITEMS, ArmatureMap, build_smpl_armature
+from .armature import SCHEME_ITEMS, ArmatureMap, build_smpl_armature, select_only
 
 MIN_WEIGHT = 1e-6  # SMPL's weight rows hold many exact zeros; groups get only the non-zero ones
 
@@ -79,10 +79,7 @@ class GAIP_OT_add_smpl_body(bpy.types.Operator):
         except GaipError as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        for other in context.selected_objects:
-            other.select_set(False)
-        arm.select_set(True)
-        context.view_layer.objects.active = arm
+        select_only(context, arm)
         self.report({'INFO'}, f"Added SMPL body {arm.name!r} ({len(body.data.vertices)} vertices)")
         return {'FINISHED'}
 
