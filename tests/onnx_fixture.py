@@ -105,6 +105,18 @@ def random_take(num_frames, seed=0):
     return ori, acc
 
 
+def write_random_take(path, num_frames, seed, fps=60.0):
+    """random_take(num_frames, seed) written as a calibrated .gtake at `path` (replaced if it exists)."""
+    from gaip_blender.rotations import matrix_to_quat
+    from gaip_blender.skeleton import IMU_NAMES
+    from gaip_blender.takefile import TakeWriter, identity_calibration
+
+    ori, acc = random_take(num_frames, seed)
+    with TakeWriter(path, fps, IMU_NAMES, calibration=identity_calibration(6), overwrite=True) as w:
+        w.append_many(np.arange(num_frames) / fps, matrix_to_quat(ori), acc)
+    return path
+
+
 @pytest.fixture(scope="session")
 def tiny_model(tmp_path_factory):
     """(onnx_path, card_path) of the tiny model, exported once per test session."""

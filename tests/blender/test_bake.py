@@ -7,12 +7,11 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
-from onnx_fixture import random_take, tiny_model  # noqa: E402,F401
+from onnx_fixture import tiny_model, write_random_take  # noqa: E402,F401
 from gaip_blender import blender_space  # noqa: E402
 from gaip_blender.fk import forward_kinematics  # noqa: E402
-from gaip_blender.rotations import matrix_to_quat, quat_conjugate, quat_multiply  # noqa: E402
-from gaip_blender.skeleton import IMU_NAMES, scheme_names  # noqa: E402
-from gaip_blender.takefile import TakeWriter, identity_calibration  # noqa: E402
+from gaip_blender.rotations import quat_conjugate, quat_multiply  # noqa: E402
+from gaip_blender.skeleton import scheme_names  # noqa: E402
 from blender_support import draw_recorded, world_heads  # noqa: E402
 
 ext = load_extension_package()
@@ -21,17 +20,10 @@ ANGLE_TOL = 1e-4  # rad
 POS_TOL = 1e-4  # m
 
 
-def write_take(path, num_frames, seed, fps=60.0):
-    ori, acc = random_take(num_frames, seed)
-    with TakeWriter(path, fps, IMU_NAMES, calibration=identity_calibration(6), overwrite=True) as w:
-        w.append_many(np.arange(num_frames) / fps, matrix_to_quat(ori), acc)
-    return path
-
-
 @pytest.fixture(scope="module")
 def takes(tmp_path_factory):
     folder = tmp_path_factory.mktemp("takes")
-    good = [write_take(folder / "walk.gtake", 150, 1), write_take(folder / "jump.gtake", 90, 2)]
+    good = [write_random_take(folder / "walk.gtake", 150, 1), write_random_take(folder / "jump.gtake", 90, 2)]
     bad = folder / "broken.gtake"
     bad.write_bytes(b"not a take" * 20)
     return folder, good, bad
@@ -53,8 +45,6 @@ def expected_solution(model, path, mode):
 def evaluated_quats(obj, names):
     ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
     return np.array([np.array(ev.pose.bones[n].rotation_quaternion) for n in names])
-
-
 
 
 def quat_angle(a, b):
@@ -199,7 +189,7 @@ def test_several_selected_files_become_one_action_each_on_one_armature(empty_sce
 def test_same_named_files_in_one_batch_keep_their_own_actions(empty_scene, model, tmp_path):
     for sub, seed in (("day1", 1), ("day2", 2)):
         (tmp_path / sub).mkdir()
-        write_take(tmp_path / sub / "warmup.gtake", 40, seed)
+        write_random_take(tmp_path / sub / "warmup.gtake", 40, seed)
     assert bpy.ops.gaip.batch_bake_folder(directory=str(tmp_path), target='__NEW__', model_path=model) == {'FINISHED'}
     assert sorted(a.name for a in bpy.data.actions) == ["warmup", "warmup_2"]
     assert bpy.data.actions["warmup"]["gaip_source"].endswith("day1/warmup.gtake")

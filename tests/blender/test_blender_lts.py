@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -62,15 +61,9 @@ def test_a_bake_under_lts_matches_fk(lts, tmp_path):
     if run("-c", "import onnxruntime").returncode != 0:
         pytest.skip(f"the bpy {version} venv has no onnxruntime (make installs it)")
     sys.path.insert(0, str(ROOT / "tests"))
-    from onnx_fixture import export_tiny_model, random_take
-    from gaip_blender.rotations import matrix_to_quat
-    from gaip_blender.skeleton import IMU_NAMES
-    from gaip_blender.takefile import TakeWriter, identity_calibration
+    from onnx_fixture import export_tiny_model, write_random_take
     onnx_path, _ = export_tiny_model(tmp_path)
-    ori, acc = random_take(90, seed=3)
-    take = tmp_path / "walk.gtake"
-    with TakeWriter(take, 60.0, IMU_NAMES, calibration=identity_calibration(6), overwrite=True) as w:
-        w.append_many(np.arange(len(ori)) / 60.0, matrix_to_quat(ori), acc)
+    take = write_random_take(tmp_path / "walk.gtake", 90, seed=3)
     res = run(str(ROOT / "tests" / "blender" / "bake_lts_check.py"), str(onnx_path), str(take))
     line = [ln for ln in res.stdout.splitlines() if ln.startswith("BAKE_LTS ")]
     assert res.returncode == 0 and line, res.stdout[-3000:] + res.stderr[-3000:]

@@ -16,22 +16,12 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
-from onnx_fixture import random_take, tiny_model  # noqa: E402,F401
-from gaip_blender.rotations import matrix_to_quat  # noqa: E402
-from gaip_blender.skeleton import IMU_NAMES  # noqa: E402
-from gaip_blender.takefile import TakeWriter, identity_calibration  # noqa: E402
+from onnx_fixture import tiny_model, write_random_take  # noqa: E402,F401
 
 ext = load_extension_package()
 pytestmark = pytest.mark.blender
 BONES = ["L_Knee", "R_Elbow", "Head"]
 FRAMES = [1, 20, 40]
-
-
-def write_take(path, num_frames, seed):
-    ori, acc = random_take(num_frames, seed)
-    with TakeWriter(path, 60.0, IMU_NAMES, calibration=identity_calibration(6), overwrite=True) as w:
-        w.append_many(np.arange(num_frames) / 60.0, matrix_to_quat(ori), acc)
-    return path
 
 
 def digest(path):
@@ -44,7 +34,7 @@ def setup(extension, tiny_model, empty_scene, tmp_path):
     of the Actions, as an animator's scene would."""
     baking = ext.operators.baking
     engine = baking.get_engine(str(tiny_model[0]))
-    takes = [write_take(tmp_path / f"{name}.gtake", 45 + 5 * k, k) for k, name in enumerate(["walk", "jump", "spin"])]
+    takes = [write_random_take(tmp_path / f"{name}.gtake", 45 + 5 * k, k) for k, name in enumerate(["walk", "jump", "spin"])]
     results, obj = baking.bake_files(empty_scene, takes, engine, "offline")
     assert all(r.ok for r in results)
     other = baking.new_armature(empty_scene, name="Other")

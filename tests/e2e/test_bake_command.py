@@ -5,25 +5,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from onnx_fixture import random_take, tiny_model  # noqa: E402,F401
-from gaip_blender.rotations import matrix_to_quat  # noqa: E402
-from gaip_blender.skeleton import IMU_NAMES  # noqa: E402
-from gaip_blender.takefile import TakeWriter, identity_calibration  # noqa: E402
+from onnx_fixture import tiny_model, write_random_take  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.e2e
-
-
-def write_take(path, num_frames, seed):
-    ori, acc = random_take(num_frames, seed)
-    with TakeWriter(path, 60.0, IMU_NAMES, calibration=identity_calibration(6)) as w:
-        w.append_many(np.arange(num_frames) / 60.0, matrix_to_quat(ori), acc)
-    return path
 
 
 def bake(*args):
@@ -40,8 +29,8 @@ def test_bake_command_skips_a_bad_file_exports_bvh_and_fails_the_run(tiny_model,
     model = tiny_model[0]
     takes = tmp_path / "takes"
     takes.mkdir()
-    first = write_take(takes / "first.gtake", 80, 3)
-    second = write_take(takes / "second.gtake", 50, 4)
+    first = write_random_take(takes / "first.gtake", 80, 3)
+    second = write_random_take(takes / "second.gtake", 50, 4)
     bad = takes / "bad.gtake"
     bad.write_bytes(b"\x01" * 64)
     out, bvh = tmp_path / "takes.blend", tmp_path / "bvh"
@@ -67,7 +56,7 @@ def test_bake_command_skips_a_bad_file_exports_bvh_and_fails_the_run(tiny_model,
 
 
 def test_bake_command_refuses_an_unknown_armature_and_writes_nothing(tiny_model, tmp_path):
-    take = write_take(tmp_path / "one.gtake", 30, 5)
+    take = write_random_take(tmp_path / "one.gtake", 30, 5)
     out = tmp_path / "x.blend"
     res = bake(take, "--out", out, "--armature", "Nope", "--model", tiny_model[0])
     assert res.returncode == 1 and "no armature called 'Nope'" in res.stderr

@@ -10,29 +10,18 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from onnx_fixture import random_take, tiny_model  # noqa: E402,F401
-from gaip_blender.rotations import matrix_to_quat  # noqa: E402
-from gaip_blender.skeleton import IMU_NAMES, scheme_names  # noqa: E402
-from gaip_blender.takefile import TakeWriter, identity_calibration  # noqa: E402
+from onnx_fixture import tiny_model, write_random_take  # noqa: E402,F401
+from gaip_blender.skeleton import scheme_names  # noqa: E402
 from blender_support import world_heads  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.e2e
 
 
-def write_take(path, num_frames, seed):
-    ori, acc = random_take(num_frames, seed)
-    with TakeWriter(path, 60.0, IMU_NAMES, calibration=identity_calibration(6)) as w:
-        w.append_many(np.arange(num_frames) / 60.0, matrix_to_quat(ori), acc)
-    return path
-
-
-
-
 def test_bake_exports_each_take_to_fbx(tiny_model, tmp_path):
     takes = tmp_path / "takes"
     takes.mkdir()
-    first = write_take(takes / "first.gtake", 40, 5)
+    first = write_random_take(takes / "first.gtake", 40, 5)
     bad = takes / "bad.gtake"
     bad.write_bytes(b"\x02" * 64)
     out, fbx = tmp_path / "takes.blend", tmp_path / "fbx"
@@ -57,7 +46,7 @@ def test_bake_exports_each_take_to_fbx(tiny_model, tmp_path):
 
 
 def test_fbx_dir_alone_keeps_the_exit_status_zero(tiny_model, tmp_path):
-    first = write_take(tmp_path / "only.gtake", 20, 6)
+    first = write_random_take(tmp_path / "only.gtake", 20, 6)
     res = subprocess.run([sys.executable, "-m", "gaip_blender", "bake", str(first), "--out", str(tmp_path / "o.blend"),
                           "--fbx-dir", str(tmp_path / "fbx"), "--model", str(tiny_model[0])],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
