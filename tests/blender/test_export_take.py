@@ -10,7 +10,7 @@ bpy = pytest.importorskip("bpy")
 from conftest import load_extension_package  # noqa: E402
 from gaip_blender.motion import load_smpl_motion  # noqa: E402
 import importlib  # noqa: E402
-from blender_support import world_heads  # noqa: E402
+from blender_support import import_back, world_heads  # noqa: E402
 
 ext = load_extension_package()
 armature = ext.operators.armature
@@ -30,12 +30,6 @@ def take(extension, empty_scene):
     return obj, action, other
 
 
-def imported(before):
-    new = [o for o in bpy.data.objects if o.name not in before and o.type == 'ARMATURE']
-    assert len(new) == 1
-    return new[0]
-
-
 @pytest.mark.blender
 @pytest.mark.parametrize("suffix", [".bvh", ".fbx"])
 def test_exported_take_imports_back_with_the_same_joint_positions(take, tmp_path, suffix):
@@ -46,22 +40,13 @@ def test_exported_take_imports_back_with_the_same_joint_positions(take, tmp_path
     assert obj.animation_data.action == other  # what the armature played before is restored
     obj.animation_data.action = action
     want = {f: world_heads(obj, names, f) for f in (1, 10, 20)}
-    before = {o.name for o in bpy.data.objects}
-    if suffix == ".bvh":
-        # Blender's BVH exporter writes its own z-up coordinates (it has no axis option); read them so
-        assert bpy.ops.import_anim.bvh(filepath=str(path), rotate_mode='NATIVE', axis_forward='Y',
-                                       axis_up='Z') == {'FINISHED'}
-    else:
-        # the FBX importer shifts animation by anim_offset frames (default 1): read the file's own times
-        assert bpy.ops.import_scene.fbx(filepath=str(path), anim_offset=0.0) == {'FINISHED'}
-    back = imported(before)
+    back, new = import_back(path)
     assert {b.name for b in back.data.bones} >= set(names)
     for f, w in want.items():
         got = world_heads(back, names, f)
         assert np.abs(got - w).max() < 1e-3, (suffix, f, np.abs(got - w).max())
     if suffix == ".fbx":
-        meshes = [o for o in bpy.data.objects if o.name not in before and o.type == 'MESH']
-        assert len(meshes) == 1  # the mannequin went along
+        assert [o.type for o in new].count('MESH') == 1  # the mannequin went along
 
 
 @pytest.mark.blender

@@ -10,7 +10,7 @@ bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
 from gaip_blender.motion import load_smpl_motion  # noqa: E402
-from blender_support import world_heads  # noqa: E402
+from blender_support import import_back, world_heads  # noqa: E402
 
 ext = load_extension_package()
 armature = ext.operators.armature
@@ -45,14 +45,9 @@ def test_export_button_writes_the_selected_take(listed_take, tmp_path, fmt):
     path = tmp_path / f"salsa_001.{fmt.lower()}"
     assert path.is_file()
     want = {f: world_heads(obj, names, f) for f in (1, 8, 15)}
-    before = {o.name for o in bpy.data.objects}
-    if fmt == "BVH":
-        assert bpy.ops.import_anim.bvh(filepath=str(path), rotate_mode='NATIVE', axis_forward='Y',
-                                       axis_up='Z') == {'FINISHED'}
-    else:
-        assert bpy.ops.import_scene.fbx(filepath=str(path), anim_offset=0.0) == {'FINISHED'}
-        assert [o.type for o in bpy.data.objects if o.name not in before].count('MESH') == 1  # mannequin
-    back = next(o for o in bpy.data.objects if o.name not in before and o.type == 'ARMATURE')
+    back, new = import_back(path)
+    if fmt == "FBX":
+        assert [o.type for o in new].count('MESH') == 1  # mannequin
     for f, w in want.items():
         assert np.abs(world_heads(back, names, f) - w).max() < 1e-3, (fmt, f)
 

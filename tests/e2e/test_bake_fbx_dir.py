@@ -12,7 +12,7 @@ bpy = pytest.importorskip("bpy")
 
 from onnx_fixture import tiny_model, write_random_take  # noqa: E402,F401
 from gaip_blender.skeleton import scheme_names  # noqa: E402
-from blender_support import world_heads  # noqa: E402
+from blender_support import import_back, world_heads  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.e2e
@@ -37,9 +37,7 @@ def test_bake_exports_each_take_to_fbx(tiny_model, tmp_path):
     obj.animation_data.action = bpy.data.actions["first"]
     names = scheme_names("smpl")
     want = {f: world_heads(obj, names, f) for f in (1, 20, 40)}
-    before = {o.name for o in bpy.data.objects}
-    assert bpy.ops.import_scene.fbx(filepath=str(fbx / "first.fbx"), anim_offset=0.0) == {'FINISHED'}
-    back = next(o for o in bpy.data.objects if o.name not in before and o.type == 'ARMATURE')
+    back, _ = import_back(fbx / "first.fbx")
     for f, w in want.items():
         assert np.abs(world_heads(back, names, f) - w).max() < 1e-3, f
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
