@@ -97,9 +97,8 @@ class Engine:
         if ori.ndim != 4 or ori.shape[1:] != (6, 3, 3) or acc.shape != ori.shape[:2] + (3,):
             raise InputError(f"expected ori (T,6,3,3) and acc (T,6,3), got {ori.shape} and {acc.shape}",
                              path=source)
-        res = fill_invalid(ori, acc, valid, source)
-        return (np.ascontiguousarray(res.ori, dtype=np.float32),
-                np.ascontiguousarray(res.acc, dtype=np.float32), res.filled)
+        res = fill_invalid(ori, acc, valid, source, dtype=np.float32)
+        return np.ascontiguousarray(res.ori), np.ascontiguousarray(res.acc), res.filled
 
     def _alloc(self, num):
         pose = np.empty((num, 24, 3, 3), np.float32)

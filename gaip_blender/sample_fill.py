@@ -24,33 +24,42 @@ ROT_TOL = 0.05
 _EYE = np.eye(3)
 
 
-def _not_rotation(ori):
-    """(...,) bool: |R^T R - I| > ROT_TOL anywhere, or det(R) < 0."""
-    if ori.size <= 6 * 9:  # one frame (the live path): two numpy calls are cheapest
-        dev = np.swapaxes(ori, -1, -2) @ ori
-        dev -= _EYE
-        return (np.abs(dev).max(axis=(-1, -2)) > ROT_TOL) | (np.linalg.det(ori) < 0)
-    # a take: numpy's stacked 3x3 matmul and LAPACK det go one matrix at a time (~2 us each); the
-    # same sums written out run over the whole array at once (~3x faster)
-    cols = [ori[..., :, k] for k in range(3)]
-    dev = np.zeros(ori.shape[:-2])
+def _frame_mask(ori, acc):
+    """One frame (the live path), (6,) bool: a few numpy calls on tiny arrays are cheapest."""
+    dev = np.swapaxes(ori, -1, -2) @ ori
+    dev -= _EYE
+    bad = ~(np.isfinite(ori).all(axis=(-1, -2)) & np.isfinite(acc).all(axis=-1))
+    bad |= np.einsum("...i,...i->...", acc, acc) > ACC_LIMIT ** 2
+    return bad | (np.abs(dev).max(axis=(-1, -2)) > ROT_TOL) | (np.linalg.det(ori) < 0)
+
+
+def _take_mask(ori, acc):
+    """A take, (..., 6) bool. numpy's stacked 3x3 matmul and LAPACK det go one matrix at a time; the
+    Gram entries and the determinant written out over the 9 entries as rows of one (9, N) array run
+    over the whole take at once (~5x faster than strided einsums)."""
+    f = np.ascontiguousarray(ori.reshape(-1, 9).T)      # f[3 r + c] = R[r][c]
+    a = np.ascontiguousarray(acc.reshape(-1, 3).T)
+    bad = ~(np.isfinite(f).all(axis=0) & np.isfinite(a).all(axis=0))
+    bad |= a[0] * a[0] + a[1] * a[1] + a[2] * a[2] > ACC_LIMIT ** 2
+    dev = np.zeros(f.shape[1], f.dtype)
     for i in range(3):
         for j in range(i, 3):
-            gram = np.einsum("...k,...k->...", cols[i], cols[j])
-            np.maximum(dev, np.abs(gram - 1.0 if i == j else gram), out=dev)
-    det = np.einsum("...k,...k->...", ori[..., 0, :], np.cross(ori[..., 1, :], ori[..., 2, :]))
-    return (dev > ROT_TOL) | (det < 0)
+            gram = f[i] * f[j] + f[3 + i] * f[3 + j] + f[6 + i] * f[6 + j]   # column i . column j
+            if i == j:
+                gram -= 1.0
+            np.maximum(dev, np.abs(gram), out=dev)
+    det = (f[0] * (f[4] * f[8] - f[5] * f[7]) - f[1] * (f[3] * f[8] - f[5] * f[6])
+           + f[2] * (f[3] * f[7] - f[4] * f[6]))
+    return (bad | (dev > ROT_TOL) | (det < 0)).reshape(ori.shape[:-2])
 
 
 def invalid_mask(ori, acc, valid=None):
     """(..., 6) bool: True where a sample must not reach the model. ori (...,6,3,3), acc (...,6,3)."""
     ori = np.asarray(ori)
     acc = np.asarray(acc)
+    # NaN compares False everywhere, so the finiteness test alone catches it
     with np.errstate(invalid="ignore", over="ignore"):
-        # NaN compares False everywhere below, so the finiteness test alone catches it
-        bad = ~(np.isfinite(ori).all(axis=(-1, -2)) & np.isfinite(acc).all(axis=-1))
-        bad |= np.einsum("...i,...i->...", acc, acc) > ACC_LIMIT ** 2
-        bad |= _not_rotation(ori)
+        bad = _frame_mask(ori, acc) if ori.size <= 6 * 9 else _take_mask(ori, acc)
     if valid is not None:
         bad |= ~np.asarray(valid, dtype=bool)
     return bad
@@ -58,15 +67,21 @@ def invalid_mask(ori, acc, valid=None):
 
 @dataclass
 class FillResult:
-    ori: np.ndarray  # (T,6,3,3) float64, only valid samples
+    ori: np.ndarray  # (T,6,3,3) `dtype` (float64 unless asked), only valid samples
     acc: np.ndarray  # (T,6,3)
     filled: np.ndarray  # (T,6) bool: True where the sample was replaced
 
 
-def fill_invalid(ori, acc, valid=None, source=None):
-    """Apply the hold rule to a whole take. Raises InputError naming the sensor that never is valid."""
-    ori = np.asarray(ori, dtype=np.float64)
-    acc = np.asarray(acc, dtype=np.float64)
+def fill_invalid(ori, acc, valid=None, source=None, dtype=np.float64):
+    """Apply the hold rule to a whole take. Raises InputError naming the sensor that never is valid.
+    The checks run in the input's own precision (float32 is ample for ROT_TOL and ACC_LIMIT); the
+    result is `dtype` (the engine asks for float32, the model's, and saves a conversion)."""
+    ori = np.asarray(ori)
+    acc = np.asarray(acc)
+    if ori.dtype not in (np.float32, np.float64):
+        ori = ori.astype(np.float64)
+    if acc.dtype not in (np.float32, np.float64):
+        acc = acc.astype(np.float64)
     if ori.ndim != 4 or ori.shape[1:] != (6, 3, 3) or acc.shape != ori.shape[:2] + (3,):
         raise InputError(f"expected ori (T,6,3,3) and acc (T,6,3), got {ori.shape} and {acc.shape}",
                          path=source)
@@ -79,13 +94,16 @@ def fill_invalid(ori, acc, valid=None, source=None):
             raise InputError(f"sensor slot {s} ({IMU_NAMES[s]}) has no valid sample in {num} frames",
                              path=source, field=IMU_NAMES[s])
     if not bad.any():
-        return FillResult(ori.copy(), acc.copy(), bad)
+        return FillResult(ori.astype(dtype), acc.astype(dtype), bad)
     frames = np.arange(num)[:, None]
     last = np.maximum.accumulate(np.where(bad, -1, frames), axis=0)  # last valid index <= t, or -1
     first = np.argmax(~bad, axis=0)  # first valid index per sensor
     idx = np.where(last < 0, first[None, :], last)
-    cols = np.arange(6)[None, :]
-    return FillResult(ori[idx, cols], acc[idx, cols], bad)
+    out_ori, out_acc = ori.astype(dtype), acc.astype(dtype)
+    rows, cols = np.nonzero(bad)                 # only the held samples move (usually a few)
+    out_ori[rows, cols] = ori[idx[rows, cols], cols]
+    out_acc[rows, cols] = acc[idx[rows, cols], cols]
+    return FillResult(out_ori, out_acc, bad)
 
 
 class SampleHolder:
