@@ -10,6 +10,8 @@ over the three is the same as three separate runs on the same batches. "joint" c
 L_l + L_a + L_rot + L_pos + adv_weight * L_adv, with D_p updated (L_D) only every d_every-th step.
 Checkpoints (last.pt, best.pt by validation position error) make a killed run resume where it left
 off: rerun the same command. Logs: train.csv, val.csv, run.json in the output folder.
+train.init_prune_from (a checkpoint of a wider GRU cascade): a fresh run starts from that model's most
+used units (models/prune.py) instead of random weights; pretrain_steps 0 then fine-tunes jointly.
 With a wall-clock budget (train.budget_s or --budget-min) the run stops when the budget is spent and
 the schedule follows time instead of steps: pretrain gets the share pretrain_steps / (pretrain_steps +
 joint_steps) of the budget, and each phase's cosine learning rate runs over its share (peer comparisons).
@@ -320,6 +322,15 @@ def _train(argv=None):
         step, elapsed0, best = st["step"], st["elapsed_s"], st["best"]
         pre_end = st.get("pre_end")
         print(f"[{cfg['name']}] resumed from {ckpt} at step {step}", flush=True)
+    elif tc.get("init_prune_from"):
+        from .prune import prune_checkpoint, scoring_windows
+        pruned, disc_state, _ = prune_checkpoint(tc["init_prune_from"], cfg["model"],
+                                                 *scoring_windows(cfg, train_clips))
+        model.load_state_dict(pruned.state_dict())
+        if disc is not None and disc_state is not None:
+            disc.load_state_dict(disc_state)
+        print(f"[{cfg['name']}] starts from {tc['init_prune_from']} narrowed to hidden "
+              f"{cfg['model']['hidden']} (models.prune)", flush=True)
     tlog = CsvLog(out_dir / "train.csv", TRAIN_COLS, step if step else None)
     vlog = CsvLog(out_dir / "val.csv", VAL_COLS, step if step else None)
     run_info = {"command": "python -m models.train " + " ".join(argv if argv is not None else sys.argv[1:]),
