@@ -97,6 +97,21 @@ def ort_session(path, threads=1):
     return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
 
 
+def parent_record(path):
+    """What a fine-tune started from (train.init_prune_from): the checkpoint, its training command,
+    steps and wall time (run.json and the checkpoint beside it), so the card holds the whole recipe."""
+    path = Path(path)
+    run_json = path.parent / "run.json"
+    run = json.loads(run_json.read_text()) if run_json.exists() else {}
+    rec = {"checkpoint": str(path), "command": run.get("command"), "git_commit": run.get("git_commit"),
+           "narrowed_by": "models/prune.py"}
+    if path.is_file():
+        st = torch.load(path, map_location="cpu", weights_only=False)
+        rec.update(steps=st.get("step"), wall_time_min=round(st.get("elapsed_s", 0) / 60, 1),
+                   hidden=st["cfg"]["model"].get("hidden"))
+    return rec
+
+
 def parity(graph, sess, ori, acc):
     with torch.no_grad():
         tp, tj = graph(torch.from_numpy(ori), torch.from_numpy(acc))
@@ -180,6 +195,9 @@ def main(argv=None):
                    "parity_max_abs_diff": par,
                    "graph": "models/lean_graph.py" if producer == "models.lean_graph" else "torch.onnx.export"},
     }
+    parent = cfg["train"].get("init_prune_from")
+    if parent:                                     # a fine-tune of a narrowed model: how to remake its start
+        extra["training"]["starts_from"] = parent_record(parent)
     if inference is not None:
         extra["inference"] = inference
     if args.card_only and card_path.is_file():      # keep the record of the command that wrote the .onnx

@@ -8,6 +8,7 @@ torch = pytest.importorskip("torch")
 from models.data import prepare, synthetic_clips  # noqa: E402
 from models.prune import prune  # noqa: E402
 from models.regressor import build_model  # noqa: E402
+from models.export import main as export_main  # noqa: E402
 from models.train import main  # noqa: E402
 
 CFG = {"arch": "gaip", "hidden": 12, "dropout": 0.0}
@@ -81,3 +82,11 @@ def test_training_can_start_from_a_pruned_checkpoint(tmp_path):
     assert st["step"] == 4 and st["model"]["r_p.rnn.weight_hh_l0"].shape == (30, 10)
     rows = (out / "train.csv").read_text().splitlines()[1:]
     assert rows and all(",joint," in r for r in rows)       # no pretraining phase: a fine-tune
+    # the card records the whole recipe: the fine-tune's command and what it started from
+    onnx = tmp_path / "narrow.onnx"
+    assert export_main(["--checkpoint", str(out / "best.pt"), "--out", str(onnx), "--no-metrics"]) == 0
+    card = json.loads(onnx.with_suffix(".json").read_text())
+    start = card["training"]["starts_from"]
+    assert start["checkpoint"] == str(wide / "best.pt") and start["hidden"] == 16
+    assert start["command"].startswith("python -m models.train --config models/configs/tiny.json")
+    assert card["training"]["config"]["model"]["hidden"] == 10
