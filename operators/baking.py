@@ -19,6 +19,7 @@ from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.importers import is_imu_file
 from ..gaip_blender.take_solve import MAX_NAME, solve_take, take_name
 from .armature import ArmatureMap, build_smpl_armature
+from .export_take import export_bvh
 from .keyframing import write_pose_action
 
 NEW = "new"  # target meaning "create an SMPL armature"
@@ -187,8 +188,8 @@ def bake_files(scene, paths, engine, mode="offline", target=NEW, scheme="smpl", 
         if res.ok and bvh_dir is not None:
             folder = path.parent if bvh_dir == BESIDE else Path(bvh_dir)
             try:
-                res.bvh = str(export_bvh(scene, holder["obj"], bpy.data.actions[res.action],
-                                         folder / f"{res.action}.bvh"))
+                res.bvh = str(export_bvh(holder["obj"], bpy.data.actions[res.action],
+                                         folder / f"{res.action}.bvh", scene=scene))
             except Exception as exc:
                 res.bvh_error = f"{path}: baked to Action {res.action!r}, but the BVH export failed ({exc})"
         results.append(res)
@@ -220,34 +221,6 @@ def imu_files_in(folder, recursive=True):
     if not found:
         raise InputError("no IMU files (.gtake, .pkl, .mvnx, .csv) in this folder", path=folder)
     return found
-
-
-def export_bvh(scene, obj, action, filepath):
-    """Export obj playing `action` over its keyed range to BVH with Blender's own exporter."""
-    anim = obj.animation_data or obj.animation_data_create()
-    previous = (anim.action, getattr(anim, "action_slot", None))
-    anim.action = action
-    if hasattr(action, "slots") and len(action.slots):
-        anim.action_slot = action.slots[0]
-    start, end = (int(round(v)) for v in action.frame_range)
-    filepath = Path(filepath)
-    filepath.parent.mkdir(parents=True, exist_ok=True)
-    view_layer = bpy.context.view_layer
-    active = view_layer.objects.active
-    view_layer.objects.active = obj
-    try:
-        with bpy.context.temp_override(object=obj, active_object=obj, selected_objects=[obj], scene=scene):
-            res = bpy.ops.export_anim.bvh(filepath=str(filepath), check_existing=False, frame_start=start,
-                                          frame_end=end, rotate_mode='NATIVE', root_transform_only=True)
-    finally:
-        view_layer.objects.active = active
-        if previous[0] is not None:
-            anim.action = previous[0]
-            if previous[1] is not None:
-                anim.action_slot = previous[1]
-    if res != {'FINISHED'} or not filepath.is_file():
-        raise InputError(f"Blender's BVH exporter failed ({res})", path=filepath)
-    return filepath
 
 
 def summary_lines(results):
