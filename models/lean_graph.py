@@ -64,13 +64,6 @@ def _feat_from_x(x, acc_scale):
     return torch.cat([acc, rot], dim=-1)
 
 
-def _stage_pre(stage, *branches):
-    """Pre-activation of a Stage's input Linear (dropout is the identity in eval)."""
-    b, t = branches[0].shape[:2]
-    flat = [m(x).reshape(b, t, -1) for m, x in zip(stage.sgc, branches)]
-    return stage.inp(torch.cat(flat, dim=-1))
-
-
 def _stage_head(stage, r, h):
     return stage.out(stage.mid(r) + h)
 
@@ -83,19 +76,15 @@ def folded_maps(regressor):
     s = reg.acc_scale
 
     def pre_l(x):
-        return _stage_pre(reg.r_l, _feat_from_x(x, s)[None])[0]
+        return reg.r_l.pre(_feat_from_x(x, s)[None])[0]
 
     def pre_a(x, r, h):
-        feat = _feat_from_x(x, s)[None]
         leaf = _stage_head(reg.r_l, r[None], h[None]).reshape(1, -1, 5, 3)
-        leaf6 = torch.cat([leaf, torch.zeros_like(leaf[..., :1, :])], dim=-2)
-        return _stage_pre(reg.r_a, torch.cat([feat, leaf6], dim=-1))[0]
+        return reg.r_a.pre(*reg.inputs_a(_feat_from_x(x, s)[None], leaf))[0]
 
     def pre_p(x, r, h):
-        feat = _feat_from_x(x, s)[None]
         pos = _stage_head(reg.r_a, r[None], h[None]).reshape(1, -1, 23, 3)
-        pos24 = torch.cat([torch.zeros_like(pos[..., :1, :]), pos], dim=-2)
-        return _stage_pre(reg.r_p, torch.matmul(reg.scatter, feat), pos24)[0]
+        return reg.r_p.pre(*reg.inputs_p(_feat_from_x(x, s)[None], pos))[0]
 
     def rot(r, h):      # + slot 15: weights 0, bias the 6D of the identity -> exactly I after Gram-Schmidt
         d6 = _stage_head(reg.r_p, r[None], h[None])[0]

@@ -44,10 +44,8 @@ def _gates(units, hid):
 @torch.no_grad()
 def stage_units(stage, inputs, keep):
     """Unit sets of one Stage from its activations on `inputs` (the Stage's forward arguments)."""
-    b, t = inputs[0].shape[:2]
     hid = stage.rnn.hidden_size
-    flat = [m(x).reshape(b, t, -1) for m, x in zip(stage.sgc, inputs)]
-    h = torch.relu(stage.inp(torch.cat(flat, dim=-1)))
+    h = torch.relu(stage.pre(*inputs))
     y1, _ = _layer_gru(stage.rnn, 0)(h)
     y2, _ = stage.rnn(h)
     s = stage.mid(y2) + h
@@ -106,17 +104,10 @@ def prune(src, model_cfg, ori, acc):
     if abs(dst.acc_scale - src.acc_scale) > 1e-12:
         raise ValueError("the pruned model must keep the source's acc_scale")
     src = copy.deepcopy(src).eval()
-    dst.load_state_dict({k: v for k, v in src.state_dict().items()
-                         if k in dict(dst.named_buffers())}, strict=False)
     feat = src.features(ori, acc)
     leaf = src.stage_l(feat)
     pos = src.stage_a(feat, leaf)
-    b, t = feat.shape[:2]
-    leaf6 = torch.cat([leaf, torch.zeros_like(leaf[..., :1, :])], dim=-2)
-    trunk = torch.matmul(src.scatter, feat)
-    pos24 = torch.cat([torch.zeros_like(pos[..., :1, :]), pos], dim=-2)
-    for name, inputs in (("r_l", (feat,)), ("r_a", (torch.cat([feat, leaf6], dim=-1),)),
-                         ("r_p", (trunk, pos24))):
+    for name, inputs in (("r_l", (feat,)), ("r_a", src.inputs_a(feat, leaf)), ("r_p", src.inputs_p(feat, pos))):
         units = stage_units(getattr(src, name), inputs, keep)
         copy_stage(getattr(src, name), getattr(dst, name), units)
     return dst
@@ -127,7 +118,7 @@ def prune_checkpoint(path, model_cfg, ori, acc):
     st = torch.load(path, map_location="cpu", weights_only=False)
     src = build_model(st["cfg"]["model"])
     src.load_state_dict(st["model"])
-    return prune(src, model_cfg, ori, acc), st.get("disc"), st["cfg"]
+    return prune(src, model_cfg, ori, acc), st.get("disc")
 
 
 def scoring_windows(cfg, clips, count=32):
@@ -153,7 +144,7 @@ def main(argv=None):
     cfg["model"]["hidden"] = args.hidden
     clips = [prepare(c) for c in read_cache(args.cache or cfg["data"]["cache"], cfg["data"]["train_split"])]
     ori, acc = scoring_windows(cfg, clips)
-    model, disc, _ = prune_checkpoint(args.checkpoint, cfg["model"], ori, acc)
+    model, disc = prune_checkpoint(args.checkpoint, cfg["model"], ori, acc)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     torch.save({"cfg": cfg, "model": model.state_dict(), "disc": disc, "pruned_from": str(args.checkpoint)},
                args.out)

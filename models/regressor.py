@@ -43,10 +43,14 @@ class Stage(nn.Module):
         self.mid = nn.Linear(2 * hidden, hidden)
         self.out = nn.Linear(hidden, out_dim)
 
-    def forward(self, *xs):
+    def pre(self, *xs):
+        """Pre-activation of the Linear before the RNN (the dropout is the identity in eval)."""
         b, t = xs[0].shape[:2]
         flat = [m(x).reshape(b, t, -1) for m, x in zip(self.sgc, xs)]
-        h = torch.relu(self.inp(self.drop(torch.cat(flat, dim=-1))))
+        return self.inp(self.drop(torch.cat(flat, dim=-1)))
+
+    def forward(self, *xs):
+        h = torch.relu(self.pre(*xs))
         r, _ = self.rnn(h)
         return self.out(self.mid(r) + h)
 
@@ -76,16 +80,24 @@ class CascadeRegressor(nn.Module):
         b, t = feat.shape[:2]
         return self.r_l(feat).reshape(b, t, NUM_LEAF, 3)
 
+    def inputs_a(self, feat, leaf):
+        """R_a's forward arguments: the IMU features with the leaf positions (root node 5 = 0)."""
+        leaf6 = torch.cat([leaf, torch.zeros_like(leaf[..., :1, :])], dim=-2)
+        return (torch.cat([feat, leaf6], dim=-1),)
+
+    def inputs_p(self, feat, pos):
+        """R_p's forward arguments: the IMU features on the trunk graph, the 24 positions (root 0)."""
+        trunk = torch.matmul(self.scatter, feat)
+        pos24 = torch.cat([torch.zeros_like(pos[..., :1, :]), pos], dim=-2)
+        return trunk, pos24
+
     def stage_a(self, feat, leaf):
         b, t = feat.shape[:2]
-        leaf6 = torch.cat([leaf, torch.zeros_like(leaf[..., :1, :])], dim=-2)  # root node (5) = 0
-        return self.r_a(torch.cat([feat, leaf6], dim=-1)).reshape(b, t, NUM_POS, 3)
+        return self.r_a(*self.inputs_a(feat, leaf)).reshape(b, t, NUM_POS, 3)
 
     def stage_p(self, feat, pos):
         b, t = feat.shape[:2]
-        trunk = torch.matmul(self.scatter, feat)
-        pos24 = torch.cat([torch.zeros_like(pos[..., :1, :]), pos], dim=-2)
-        return self.r_p(trunk, pos24).reshape(b, t, NUM_ROT, 6)
+        return self.r_p(*self.inputs_p(feat, pos)).reshape(b, t, NUM_ROT, 6)
 
     def forward(self, ori, acc):
         feat = self.features(ori, acc)

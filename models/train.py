@@ -324,8 +324,8 @@ def _train(argv=None):
         print(f"[{cfg['name']}] resumed from {ckpt} at step {step}", flush=True)
     elif tc.get("init_prune_from"):
         from .prune import prune_checkpoint, scoring_windows
-        pruned, disc_state, _ = prune_checkpoint(tc["init_prune_from"], cfg["model"],
-                                                 *scoring_windows(cfg, train_clips))
+        pruned, disc_state = prune_checkpoint(tc["init_prune_from"], cfg["model"],
+                                              *scoring_windows(cfg, train_clips))
         model.load_state_dict(pruned.state_dict())
         if disc is not None and disc_state is not None:
             disc.load_state_dict(disc_state)
