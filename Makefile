@@ -10,13 +10,14 @@ STAMP := $(VENV)/.gaip-requirements
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt
+$(STAMP): requirements.txt pyproject.toml
 	@bash scripts/ensure_system_libs.sh
 	@if [ ! -x "$(PY)" ]; then \
 	  command -v $(PYTHON) >/dev/null || { echo "$(PYTHON) not found: install Python 3.11 (Blender 4.2-5.0 and bpy 5.0.1 need it)"; exit 1; }; \
 	  echo "creating $(VENV) with $(PYTHON)"; $(PYTHON) -m venv $(VENV); \
 	fi
 	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps -e .  # the repository root as package gaip_mocap (pyproject.toml)
 	@cp requirements.txt $(STAMP)
 
 # Blender LTS checks: a venv per LTS release with its bpy (~1 GB each); tests/blender/test_blender_lts.py
@@ -27,16 +28,18 @@ LTS_PKGS = numpy==1.26.4 onnxruntime==1.32.0 pyserial==3.5 pytest==9.2.0 hypothe
 venv42: $(VENV42)/.gaip-bpy42
 venv45: $(VENV45)/.gaip-bpy45
 
-$(VENV42)/.gaip-bpy42:
+$(VENV42)/.gaip-bpy42: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "$(PYTHON) not found: bpy 4.2 needs Python 3.11"; exit 1; }
 	@[ -x "$(VENV42)/bin/python" ] || $(PYTHON) -m venv $(VENV42)
 	$(VENV42)/bin/python -m pip install --quiet bpy==4.2.23 $(LTS_PKGS)
+	$(VENV42)/bin/python -m pip install --quiet --no-deps -e .
 	@touch $@
 
-$(VENV45)/.gaip-bpy45:
+$(VENV45)/.gaip-bpy45: pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "$(PYTHON) not found: bpy 4.5 needs Python 3.11"; exit 1; }
 	@[ -x "$(VENV45)/bin/python" ] || $(PYTHON) -m venv $(VENV45)
 	$(VENV45)/bin/python -m pip install --quiet bpy==4.5.15 $(LTS_PKGS)
+	$(VENV45)/bin/python -m pip install --quiet --no-deps -e .
 	@touch $@
 
 build: $(STAMP)

@@ -38,12 +38,6 @@ def smpl_to_blender(v):
     return np.asarray(v, dtype=np.float64) @ SMPL_TO_BLENDER.T
 
 
-def rotation_to_blender(r):
-    """Conjugate rotations (...,3,3) from the SMPL frame into Blender's frame."""
-    r = np.asarray(r, dtype=np.float64)
-    return SMPL_TO_BLENDER @ r @ SMPL_TO_BLENDER.T
-
-
 def rest_bone_layout(joints_smpl=None, parents=PARENTS):
     """Head and tail (24,3) of each bone of a fresh SMPL armature, in Blender's frame.
 

@@ -1,4 +1,4 @@
-"""Two-step live calibration (FACTS §5), its quality check, and applying it to every frame.
+"""Two-step live calibration (docs/references.md#calibration), its quality check, and applying it to every frame.
 
 Step 1, heading/frame hold: one sensor (or several) is held still for ~3 s with its axes in a known
 alignment to the model frame (`hold_alignment` R_MS: "model" = sensor x to the subject's left, y up,

@@ -8,7 +8,7 @@ both sides (or the true end of the take), and the redundant work stays 2 * conte
 `batch` at a time: memory stays bounded (batch * window frames per call) and a batch of >= 2 runs the
 GRUs faster per frame than one long sequence. Settings: the model card's `inference` block, else the
 defaults here, which keep the shipped model's chunked result within 0.01-0.02 deg mean joint angle of
-the whole-take result (the trained GRUs remember ~100 frames; `python -m gaip_blender.engine_check`).
+the whole-take result (the trained GRUs remember ~100 frames; `python -m devtools.engine_check`).
 Online: the protocol in online_protocol (26-frame window, output at index 20), either over a whole take
 (`solve_online`, windows batched) or live (`stream()`, one session.run per pushed frame).
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.

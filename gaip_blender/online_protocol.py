@@ -1,4 +1,4 @@
-"""The online (live-equivalent) protocol, defined once for the engine and the evaluator (FACTS §4).
+"""The online (live-equivalent) protocol, defined once for the engine and the evaluator (docs/references.md#online-protocol).
 
 Frame i of a take is estimated from a window of PAST past frames, the current one and FUTURE future
 frames (26 frames), and the output is read at index PAST (20): 5 frames (83 ms at 60 fps) of latency.

@@ -4,7 +4,10 @@ A sensor sample (orientation + free acceleration of one sensor in one frame) is 
   - any of its numbers is NaN or infinite,
   - the recording's validity mask marks it invalid (dropped packet, sensor off),
   - its acceleration exceeds ACC_LIMIT (16 g, the range of common IMUs: a larger value is a glitch),
-  - its orientation is not a rotation: |R^T R - I| > ROT_TOL anywhere, or det(R) < 0.
+  - its orientation is not a rotation: |R^T R - I| > ROT_TOL anywhere, or det(R) < 0,
+  - the file stores it as a quaternion whose norm is zero or off 1 by more than QUAT_TOL (importers
+    check this with sample_problems before the quaternion is normalised into a matrix, which would
+    turn a zero quaternion into the identity).
 Rule: an invalid sample is replaced by the same sensor's last valid sample ("hold"); invalid samples
 before a sensor's first valid one take that first valid sample (offline only). Every replaced sample
 is flagged in `filled` (T,6). A sensor with no valid sample at all is an InputError: there is nothing
@@ -21,6 +24,7 @@ from .skeleton import IMU_NAMES
 
 ACC_LIMIT = 16 * 9.80665  # m/s^2
 ROT_TOL = 0.05
+QUAT_TOL = 0.05
 _EYE = np.eye(3)
 
 
@@ -63,6 +67,28 @@ def invalid_mask(ori, acc, valid=None):
     if valid is not None:
         bad |= ~np.asarray(valid, dtype=bool)
     return bad
+
+
+def sample_problems(acc, ori=None, quat=None):
+    """Why recorded samples are invalid: {reason: (T,6) bool}, the rule above as an importer applies
+    it to what a file holds. acc (T,6,3); ori (T,6,3,3) and quat (T,6,4) wxyz when the file has them."""
+    acc = np.asarray(acc, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        finite = np.isfinite(acc).all(axis=-1)
+        out = {"acceleration over 16 g": np.einsum("...i,...i->...", acc, acc) > ACC_LIMIT ** 2}
+        if quat is not None:
+            quat = np.asarray(quat, dtype=np.float64)
+            finite &= np.isfinite(quat).all(axis=-1)
+            norm = np.sqrt(np.einsum("...i,...i->...", quat, quat))
+            out["zero quaternion"] = norm < 1e-6
+            out["non-unit quaternion"] = (np.abs(norm - 1.0) > QUAT_TOL) & ~out["zero quaternion"]
+        if ori is not None:
+            ori = np.asarray(ori)
+            ori_finite = np.isfinite(ori).all(axis=(-1, -2))
+            finite &= ori_finite
+            out["not a rotation"] = ori_finite & _take_mask(ori, np.zeros(ori.shape[:-1]))
+    out["not finite"] = ~finite
+    return out
 
 
 @dataclass

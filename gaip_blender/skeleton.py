@@ -1,7 +1,7 @@
 """SMPL topology: joint names, parents, neutral rest offsets, joint sets and the six IMU sites.
 
 Frame (SMPL): +x subject's left, +y up, +z forward. Rest pose is a T-pose. Units: metres.
-Numbers from FACTS.md §2 (neutral shape, from MotionGPT hybrik_loc2rot.py / PHC smpl_humanoid.xml).
+Numbers from docs/references.md#smpl-skeleton (neutral shape, from MotionGPT hybrik_loc2rot.py / PHC smpl_humanoid.xml).
 """
 import numpy as np
 
@@ -44,7 +44,7 @@ IMU_LEAF_JOINTS = (20, 21, 7, 8, 15)  # wrists, ankles, head: the TransPose leaf
 MIRROR_PERM = np.array([0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20, 23, 22])
 IMU_MIRROR_PERM = np.array([1, 0, 3, 2, 4, 5])
 
-# Bone naming schemes used by SMPL armatures in the wild (FACTS §2).
+# Bone naming schemes used by SMPL armatures in the wild (docs/references.md#smpl-bone-names).
 _PLAIN = (
     "Pelvis", "L_Hip", "R_Hip", "Spine1", "L_Knee", "R_Knee", "Spine2", "L_Ankle", "R_Ankle",
     "Spine3", "L_Foot", "R_Foot", "Neck", "L_Collar", "R_Collar", "Head", "L_Shoulder",

@@ -126,10 +126,3 @@ def shaped(body, betas=None):
                              path=body.path, field="shapedirs")
         v = v + body.shapedirs[:, :, :betas.size] @ betas
     return v, body.J_regressor @ v
-
-
-def smpl_model(body, betas=None, pose_blend_shapes=True):
-    """The body as a smpl_mesh.SmplModel (skinning, mesh metric) with that shape."""
-    from .smpl_mesh import SmplModel
-    v, joints = shaped(body, betas)
-    return SmplModel(v, body.weights, joints, body.posedirs if pose_blend_shapes else None, body.path)

@@ -1,6 +1,6 @@
 """From an IMU file to SMPL poses, bpy-free: import, bring to the model's frame rate, solve.
 
-This is the half of baking that does not need Blender (operators/baking.py does the other half), so
+This is the half of baking that does not need Blender (blender/baking.py does the other half), so
 the operator, the batch operator, the `bake` command and the benchmark all run the same steps.
 """
 import time
@@ -27,8 +27,9 @@ class SolvedTake:
     mode: str
     source_fps: float
     mapping: list = field(default_factory=list)
-    notes: list = field(default_factory=list)
+    notes: list = field(default_factory=list)  # the recording's notes (damage, gaps, invalid samples), then ours
     seconds: dict = field(default_factory=dict)  # {"import": s, "solve": s}
+    missing: object = None  # (T,) bool: frames made from a gap of the file's timestamps (no record), or None
 
     def __len__(self):
         return int(self.pose.shape[0])
@@ -48,21 +49,42 @@ def resample_imu(ori, acc, valid, fps_in, fps_out):
     if both source samples it is made of are. Output frame k is at time k / fps_out.
     """
     num = ori.shape[0]
-    if num < 2 or abs(fps_in - fps_out) <= FPS_TOLERANCE * fps_out:
+    src = _source_frames(num, fps_in, fps_out)
+    if src is None:
         return ori, acc, valid
-    duration = (num - 1) / fps_in
-    x = np.arange(int(np.floor(duration * fps_out + 1e-6)) + 1) * (fps_in / fps_out)
-    i0 = np.clip(np.floor(x + 1e-9).astype(int), 0, num - 1)
-    i1 = np.minimum(i0 + 1, num - 1)
-    w = np.clip(x - i0, 0.0, 1.0)
+    i0, i1, w = src
     bad = ~np.all(np.isfinite(ori), axis=(-1, -2))  # slerp of NaN is NaN; keep it flagged, not spread
     safe = np.where(bad[..., None, None], np.eye(3), ori)
     q = matrix_to_quat(safe)
-    out_ori = quat_to_matrix(slerp(q[i0], q[i1], np.broadcast_to(w[:, None], (len(x), 6))))
+    out_ori = quat_to_matrix(slerp(q[i0], q[i1], np.broadcast_to(w[:, None], (len(w), 6))))
     out_acc = acc[i0] * (1 - w)[:, None, None] + acc[i1] * w[:, None, None]
     ok = np.asarray(valid, dtype=bool) & ~bad
     out_valid = ok[i0] & (ok[i1] | (w < 1e-9)[:, None])
     return out_ori, out_acc, out_valid
+
+
+def resample_mask(mask, fps_in, fps_out):
+    """A (T,...) bool per-frame mask brought to fps_out the way resample_imu brings `valid`: an output
+    frame is flagged when a source frame it is made of is."""
+    mask = np.asarray(mask, dtype=bool)
+    src = _source_frames(mask.shape[0], fps_in, fps_out)
+    if src is None:
+        return mask
+    i0, i1, w = src
+    used = (w >= 1e-9).reshape((-1,) + (1,) * (mask.ndim - 1))
+    return mask[i0] | (mask[i1] & used)
+
+
+def _source_frames(num, fps_in, fps_out):
+    """(i0, i1, w): output frame k (time k / fps_out) lies between source frames i0 and i1 at weight w;
+    None when the rates are close enough to use the frames as they are."""
+    if num < 2 or abs(fps_in - fps_out) <= FPS_TOLERANCE * fps_out:
+        return None
+    duration = (num - 1) / fps_in
+    x = np.arange(int(np.floor(duration * fps_out + 1e-6)) + 1) * (fps_in / fps_out)
+    i0 = np.clip(np.floor(x + 1e-9).astype(int), 0, num - 1)
+    i1 = np.minimum(i0 + 1, num - 1)
+    return i0, i1, np.clip(x - i0, 0.0, 1.0)
 
 
 def solve_take(path, engine, mode="offline", sensor_map=None):
@@ -81,6 +103,8 @@ def solve_take(path, engine, mode="offline", sensor_map=None):
         raise InputError("the file holds no frames", path=path)
     notes = list(rec.notes)
     ori, acc, valid = resample_imu(ori, rec.acc, rec.valid, rec.fps, engine.fps)
+    missing = resample_mask(rec.missing_frames if rec.missing_frames is not None else np.zeros(len(rec), bool),
+                            rec.fps, engine.fps)
     if len(ori) != len(rec):
         notes.append(f"resampled {len(rec)} frames at {rec.fps:g} fps to {len(ori)} at {engine.fps:g} fps")
     t1 = time.perf_counter()
@@ -93,4 +117,4 @@ def solve_take(path, engine, mode="offline", sensor_map=None):
         notes.append(f"{int(sol.filled.sum())} invalid sensor samples held (see docs/baking.md)")
     return SolvedTake(path=str(path), name=take_name(path), fps=float(engine.fps), pose=sol.pose,
                       filled=sol.filled, mode=mode, source_fps=float(rec.fps), mapping=list(rec.mapping),
-                      notes=notes, seconds={"import": t1 - t0, "solve": t2 - t1})
+                      notes=notes, seconds={"import": t1 - t0, "solve": t2 - t1}, missing=missing)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .importers.recording import check_fps
 
 MAGIC = b"GTAKE\r\n\x1a"
 VERSION = 1
@@ -84,10 +85,10 @@ class TakeWriter:
     def __init__(self, path, fps, sensor_labels, calibration=None, metadata=None, ground_truth=False,
                  fsync_interval=0.5, overwrite=False):
         self.path = Path(path)
-        self.fps = float(fps)
+        self.fps = check_fps(fps, self.path)
         self.sensor_labels = [str(s) for s in sensor_labels]
-        if not self.sensor_labels or not np.isfinite(self.fps) or self.fps <= 0:
-            raise InputError("a take needs at least one sensor and a positive fps", path=self.path)
+        if not self.sensor_labels:
+            raise InputError("a take needs at least one sensor", path=self.path, field="sensor_labels")
         self.n_sensors = len(self.sensor_labels)
         self.ground_truth = bool(ground_truth)
         self._fields = frame_fields(self.n_sensors, self.ground_truth)
@@ -383,7 +384,7 @@ def _read_header(buf, path):
         raise InputError("take header is corrupt (CRC mismatch)", path=path, field="header")
     try:
         header = json.loads(head.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (ValueError, RecursionError) as exc:  # also a number over 4300 digits, or nesting too deep
         raise InputError(f"take header is not valid JSON: {exc}", path=path, field="header") from None
     if not isinstance(header, dict):
         raise InputError("take header is not a JSON object", path=path, field="header")
@@ -412,8 +413,9 @@ def _check_header_types(header, path):
     """Types of the header values the reader uses (a CRC-valid header can still hold anything; found
     by fuzzing: "fps": null or "sensor_labels": 5 raised TypeError)."""
     fps = header["fps"]
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not np.isfinite(fps) or fps <= 0:
-        raise InputError(f"fps must be a positive number, not {fps!r}", path=path, field="fps")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)):
+        raise InputError(f"fps must be a number, not {fps!r}", path=path, field="fps")
+    check_fps(fps, path)
     labels = header["sensor_labels"]
     if not isinstance(labels, list) or not labels or not all(isinstance(s, str) for s in labels):
         raise InputError("sensor_labels must be a non-empty list of names", path=path, field="sensor_labels")
@@ -492,7 +494,7 @@ def _apply_json_records(take, raw, tags, good, frames_so_far, path):
         if len(parts) == nparts:
             try:
                 obj = json.loads(b"".join(parts).decode("utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError):
+            except (ValueError, RecursionError):
                 raise InputError("JSON record is not valid JSON", path=path, field=f"record {i}") from None
             name = JSON_KINDS.get(kind)
             if name == "calibration":

@@ -21,7 +21,7 @@ CANDIDATES = [(2048, 128, 4), (1200, 128, 4), (1200, 96, 4), (900, 128, 4), (900
 
 
 def mean_max_deg(a, b):
-    from gaip_blender.rotations import geodesic_angle
+    from gaip_mocap.gaip_blender.rotations import geodesic_angle
     d = np.degrees(geodesic_angle(a, b))
     return float(d.mean()), float(d.max())
 
@@ -34,8 +34,8 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args(argv)
 
-    from gaip_blender.commands.bench import motion_frames
-    from gaip_blender.engine import Engine
+    from gaip_mocap.mocap_data.bench_input import motion_frames
+    from gaip_mocap.gaip_blender.engine import Engine
     ori, acc = motion_frames(3600)
     takes = [("bench input", ori, acc)]
     if args.cache:

@@ -7,7 +7,7 @@ Every variant (models/configs/compare_*.json: GAIP, V1 no s-GC, V2 no L_adv, V3 
 TransPose-like, DIP-like) is trained by `python -m models.train` on the same corpus cache and splits
 with the same wall-clock budget (train.budget_s: the schedule follows time), `--parallel` runs at a
 time with one thread each. Each best.pt is exported to ONNX with the shipped I/O contract and scored
-through gaip_blender.engine + gaip_blender.metrics (models.evaluate.evaluate_clips) offline and online
+through gaip_blender.engine + mocap_data.metrics (models.evaluate.evaluate_clips) offline and online
 on every split in --splits (val = validation subjects, crosslab = HDM05). The report (tables like the
 paper's Tables 3-5, per-variant training figures) goes to --out, a bar chart per metric beside it.
 
@@ -192,8 +192,8 @@ class ExtraRun(Variant):
 def eval_run(ckpt_dir, run_dir, splits, cache_arg, synthetic):
     """Export ckpt_dir/best.pt to run_dir/model.onnx (+ card) and write run_dir/eval.json."""
     import torch
-    from gaip_blender.engine import Engine
-    from gaip_blender.model_card import sha256_file, write_card
+    from gaip_mocap.gaip_blender.engine import Engine
+    from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
     from .evaluate import evaluate_clips
     from .export import IO_SPEC, export_onnx, load_checkpoint
 

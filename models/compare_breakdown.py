@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaip_blender import metrics as M
+from gaip_mocap.mocap_data import metrics as M
 
 from .data import read_cache
 
@@ -38,7 +38,7 @@ def main(argv=None):
     ap.add_argument("--variants", help="comma-separated run folder names (default: all with model.onnx)")
     ap.add_argument("--paired", action="append", default=[], metavar="A,B", help="paired comparison of two runs")
     args = ap.parse_args(argv)
-    from gaip_blender.engine import Engine
+    from gaip_mocap.gaip_blender.engine import Engine
 
     runs = sorted(p.parent for p in Path(args.runs).glob("*/model.onnx"))
     if args.variants:

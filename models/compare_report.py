@@ -152,7 +152,7 @@ def write_report(results, args, command, seconds):
            "window sampler, same training and validation splits for all.",
            "- Evaluation: each run's best.pt (lowest training-time validation position error; last.pt if the "
            "run never validated in its joint phase) exported to ONNX with the shipped I/O contract, scored by "
-           "`gaip_blender.engine` + `gaip_blender.metrics` (`models.evaluate.evaluate_clips`, the same code as "
+           "`gaip_blender.engine` + `mocap_data.metrics` (`models.evaluate.evaluate_clips`, the same code as "
            "`python -m gaip_blender evaluate`). Offline = whole sequences (engine chunking); online = 20 past + "
            "current + 5 future frames, output at index 20. Per-sequence means, then mean ± std over sequences. "
            "Clean synthesised IMUs (no sensor noise).",

@@ -10,25 +10,25 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gaip_blender import rotations as R
-from gaip_blender import skeleton as S
-from gaip_blender.errors import InputError
-from gaip_blender.fk import forward_kinematics
+from gaip_mocap.gaip_blender import rotations as R
+from gaip_mocap.gaip_blender import skeleton as S
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.fk import forward_kinematics
 
 FPS = 60.0
 
 
 def read_cache(cache, split, mirror=False):
-    """Clips of one split. Uses gaip_blender.corpus.load_clips when it exists (it also mirrors)."""
+    """Clips of one split. Uses mocap_data.corpus.load_clips when it exists (it also mirrors)."""
     cache = Path(cache)
     try:
-        from gaip_blender.corpus import load_clips
+        from gaip_mocap.mocap_data.corpus import load_clips
     except ImportError:
         load_clips = None
     if load_clips is not None:
         return load_clips(cache, split, mirror=mirror)
     if mirror:
-        raise InputError("mirroring needs gaip_blender.corpus.load_clips", path=cache)
+        raise InputError("mirroring needs mocap_data.corpus.load_clips", path=cache)
     manifest = read_manifest(cache)
     clips = []
     for entry in manifest["clips"]:

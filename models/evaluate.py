@@ -2,7 +2,7 @@
 
 Offline = whole sequences (Engine.solve offline); online = the 20 past + current + 5 future window,
 output at index 20 (gaip_blender.online_protocol, Engine.solve online). Metrics are
-gaip_blender.metrics (TransPose articulate definitions, FACTS §4): per-sequence means, then mean/std
+mocap_data.metrics (TransPose articulate definitions, docs/references.md#metrics): per-sequence means, then mean/std
 over sequences.
 
     python -m models.evaluate --onnx models/gaip.onnx --cache cache/corpus [--split val]
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaip_blender import metrics as M
+from gaip_mocap.mocap_data import metrics as M
 
 from .data import read_cache, read_manifest
 
@@ -60,7 +60,7 @@ def evaluate_clips(engine, clips, modes=("offline", "online")):
 
 
 def evaluate(onnx_path, card_path, cache, split="val"):
-    from gaip_blender.engine import Engine
+    from gaip_mocap.gaip_blender.engine import Engine
     engine = Engine(onnx_path, card_path, threads=2)
     clips = read_cache(cache, split)
     manifest = read_manifest(cache)

@@ -3,7 +3,7 @@
     python -m models.export --checkpoint runs/cpu/best.pt --out models/gaip.onnx
                             [--card models/gaip.json] [--cache DIR] [--no-metrics] [--torch-graph]
 
-A GRU cascade (the GAIP model) is written as the lean graph of models/lean_graph.py (same function and
+A GRU cascade (the GAIP model) is written as the lean graph of models/lean_onnx_graph.py (same function and
 weights, ~80 instead of ~240 nodes: about 1.7x faster online); --torch-graph, or any other
 architecture, uses torch.onnx.export of models/graph.InferenceGraph.
 
@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .graph import InferenceGraph
+from .inference_graph import InferenceGraph
+from .onnx_run import ort_session, ort_speed, random_inputs  # noqa: F401 (part of this module's API)
 from .regressor import build_model
 
 OPSET = 17
@@ -61,11 +62,11 @@ def load_checkpoint(path):
 
 
 def export_onnx(graph, out_path, lean=False):
-    """Write graph (an InferenceGraph) to out_path; lean=True: models/lean_graph.py when it supports the
+    """Write graph (an InferenceGraph) to out_path; lean=True: models/lean_onnx_graph.py when it supports the
     regressor. Returns the path."""
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    from . import lean_graph
+    from . import lean_onnx_graph as lean_graph
     if lean and lean_graph.supports(graph.regressor):
         import onnx
         onnx.save(lean_graph.build_model(graph.regressor, OPSET), str(out_path))
@@ -87,14 +88,6 @@ def sha256(path):
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
-
-
-def ort_session(path, threads=1):
-    import onnxruntime as ort
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = threads
-    so.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
 
 
 def parent_record(path):
@@ -119,13 +112,6 @@ def parity(graph, sess, ori, acc):
     return float(max(np.abs(tp.numpy() - op).max(), np.abs(tj.numpy() - oj).max()))
 
 
-def random_inputs(rng, b, t):
-    from gaip_blender.rotations import axis_angle_to_matrix
-    ori = axis_angle_to_matrix(rng.normal(size=(b, t, 6, 3)) * 1.5).astype(np.float32)
-    acc = (rng.normal(size=(b, t, 6, 3)) * 5).astype(np.float32)
-    return ori, acc
-
-
 def real_inputs(cache, split, frames=300):
     """The first frames of the first validation clip, as a batch of one (parity on real motion)."""
     from .data import read_cache
@@ -145,7 +131,7 @@ def main(argv=None):
                     help="keep the existing --out file (no re-export): check its parity with the "
                          "checkpoint and rewrite its card")
     ap.add_argument("--torch-graph", action="store_true",
-                    help="export with torch.onnx.export instead of the lean graph (models/lean_graph.py)")
+                    help="export with torch.onnx.export instead of the lean graph (models/lean_onnx_graph.py)")
     ap.add_argument("--inference", metavar="CHUNK,CONTEXT,BATCH",
                     help="offline chunk geometry for the engine, written to the card's inference block "
                          "(default: none, the engine's defaults; choose it with python -m models.chunk_sweep)")
@@ -160,7 +146,7 @@ def main(argv=None):
             raise SystemExit(f"--inference {args.inference!r}: chunk and batch must be >= 1, context >= 0")
         inference = {"chunk": chunk, "context": context, "batch": batch}
 
-    from gaip_blender.model_card import write_card
+    from gaip_mocap.gaip_blender.model_card import write_card
     torch.set_num_threads(2)
     graph, st = load_checkpoint(args.checkpoint)
     if args.card_only:
@@ -193,7 +179,7 @@ def main(argv=None):
                      "torch": torch.__version__, "threads": cfg.get("threads")},
         "export": {"command": "python -m models.export " + " ".join(argv if argv is not None else sys.argv[1:]),
                    "parity_max_abs_diff": par,
-                   "graph": "models/lean_graph.py" if producer == "models.lean_graph" else "torch.onnx.export"},
+                   "graph": "models/lean_onnx_graph.py" if producer == "models.lean_onnx_graph" else "torch.onnx.export"},
     }
     parent = cfg["train"].get("init_prune_from")
     if parent:                                     # a fine-tune of a narrowed model: how to remake its start
@@ -217,7 +203,6 @@ def main(argv=None):
         extra["metrics"]["seconds"] = round(time.time() - t0, 1)
         if "crosslab" in extra["training"]["data"]["splits"]:    # another lab (HDM05), never trained on
             extra["metrics_crosslab"] = evaluate(out, card_path, cache, "crosslab")
-        from .bench import ort_speed
         extra["speed"] = {**ort_speed(out), "threads": 1, "onnxruntime": __import__("onnxruntime").__version__,
                           "load_average_1min": round(__import__("os").getloadavg()[0], 2),
                           "note": "online = one 26-frame window, batch 1; offline = one 3600-frame sequence; "

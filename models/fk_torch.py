@@ -7,7 +7,7 @@ small: per-op overhead, not arithmetic, dominates the online 26-frame latency. O
 import numpy as np
 import torch
 
-from gaip_blender import skeleton as S
+from gaip_mocap.gaip_blender import skeleton as S
 
 REDUCED = list(S.REDUCED_JOINTS)
 PARENTS = [int(p) for p in S.PARENTS]

@@ -7,7 +7,7 @@ corresponds to adv_weight ~ 1/128 here (configs use 0.01).
 """
 import torch
 
-from gaip_blender import skeleton as S
+from gaip_mocap.gaip_blender import skeleton as S
 
 from .fk_torch import matrix_to_sixd, positions, sixd_to_matrix, trunk_to_full_global
 

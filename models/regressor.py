@@ -1,7 +1,7 @@
 """The GAIP regressor (paper §3.4) and, from the same parts, the peers and ablations.
 
 A Stage = [s-GC per input branch] -> flatten/concat -> Dropout -> Linear -> ReLU -> 2-layer
-bidirectional RNN -> Linear(2H, H) + residual -> Linear(H, out)   (FACTS §1, reference layout).
+bidirectional RNN -> Linear(2H, H) + residual -> Linear(H, out)   (docs/references.md#gaip-network, reference layout).
 
 build_model(cfg) is config-driven (models/configs/*.json, key "model"):
   arch          "gaip" (3 stages R_l -> R_a -> R_p), "transpose" (same cascade, no graph, biLSTM,
@@ -17,9 +17,9 @@ Training switches use_adv (V2) and use_pos_loss (V3) live in cfg["train"].
 import torch
 from torch import nn
 
-from gaip_blender import skeleton as S
+from gaip_mocap.gaip_blender import skeleton as S
 
-from . import graphs as G
+from . import skeleton_graphs as G
 from .normalisation import normalise
 from .sgc import SGC
 

@@ -9,7 +9,7 @@ one MatMul, which exports to ONNX as a standard op.
 import torch
 from torch import nn
 
-from .graphs import Graph
+from .skeleton_graphs import Graph
 
 
 class SGC(nn.Module):

@@ -1,8 +1,8 @@
 """Operator "Add SMPL armature" (gaip.add_smpl_armature)."""
 import bpy
 
-from .armature import SCHEME_ITEMS, build_smpl_armature, select_only
-from .mannequin import build_mannequin
+from ..blender.armature import SCHEME_ITEMS, build_smpl_armature, select_only
+from ..blender.mannequin_mesh import build_mannequin
 
 
 class GAIP_OT_add_smpl_armature(bpy.types.Operator):

@@ -7,8 +7,8 @@ import bpy
 from bpy_extras.io_utils import ImportHelper
 
 from ..gaip_blender.errors import GaipError
-from . import baking
-from .armature import SCHEME_ITEMS, select_only
+from ..blender import baking
+from ..blender.armature import SCHEME_ITEMS, select_only
 
 MODE_ITEMS = (
     ('OFFLINE', "Offline (bidirectional, best quality)",

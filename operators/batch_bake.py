@@ -5,7 +5,7 @@ from pathlib import Path
 import bpy
 
 from ..gaip_blender.errors import GaipError
-from . import baking
+from ..blender import baking
 from .bake import BakeSettings, run_bake
 
 

@@ -3,9 +3,9 @@
 
 The capture itself runs in gaip_blender.live.LiveSession (threads, no bpy): it writes every frame to
 the take file while recording, whatever Blender's main thread does. These operators only start and
-stop it; operators.live_tick applies the live pose. At Stop the take's online poses become an Action
+stop it; blender.live_tick applies the live pose. At Stop the take's online poses become an Action
 named after the take (the timeline's online keys); "Re-solve offline" replaces that Action's keys with
-the offline bidirectional solve of the same file (operators.baking.bake_file, the bake path's own
+the offline bidirectional solve of the same file (blender.baking.bake_file, the bake path's own
 function), keeping the Action (and every user of it).
 """
 import os
@@ -17,15 +17,11 @@ import bpy
 from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.skeleton import IMU_NAMES
 from ..gaip_blender.takefile import EXTENSION
-from . import baking, live_runtime, live_tick
+from ..blender import baking, live_runtime, live_tick
+from ..blender.live_takes import (finish_recording, next_take_path, port_specs, prefill_from_preferences,
+                                  safe_name, settings, takes_folder, target_armature)
+from ..gaip_blender.devices import protocols
 
-PROTOCOL_ITEMS = (
-    ('GAIP', "GAIP hub (one port)", "One port carrying all six sensors in the GAIP line protocol"),
-    ('WITMOTION', "WitMotion (six ports)", "Six WitMotion WT901-family sensors, one port each"),
-    ('HIPNUC', "HiPNUC HI221 hub (one port)", "One HiPNUC HI221 receiver carrying the six wireless nodes (ids 0-5)"),
-)
-# Blender enum -> devices protocol name (the hubs take one port, WitMotion one port per sensor)
-PROTOCOL_NAMES = {'GAIP': "gaip", 'WITMOTION': "witmotion", 'HIPNUC': "hipnuc"}
 ALIGNMENT_ITEMS = (
     ('model', "Axes along the body", "Held sensor: x to the performer's left, y up, z forward"),
     ('flat', "Lying flat", "Held sensor lying face up: x to the performer's right, y forward"),
@@ -50,7 +46,8 @@ class GAIP_PG_take(bpy.types.PropertyGroup):
 
 
 class GAIP_PG_live(bpy.types.PropertyGroup):
-    protocol: bpy.props.EnumProperty(name="Protocol", items=PROTOCOL_ITEMS, default='GAIP',
+    protocol: bpy.props.EnumProperty(name="Protocol", items=protocols.enum_items(),
+                                      default=protocols.get(protocols.GAIP).enum_key,
                                       description="Serial protocol of the sensors")
     ports: bpy.props.StringProperty(
         name="Ports", description="GAIP or HiPNUC hub: one device path or URL (socket://host:port). WitMotion: six, "
@@ -84,104 +81,11 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
 
 
 # -- helpers ---------------------------------------------------------------------------------------
-def settings(context):
-    return context.scene.gaip_live
-
-
-def port_specs(s):
-    """PortSpec list from the settings; InputError naming what is wrong."""
-    from ..gaip_blender.devices.rig import specs_for_ports
-    paths = [p.strip() for p in re.split(r"[,;\n]", s.ports) if p.strip()]
-    if s.protocol in ('GAIP', 'HIPNUC'):
-        if len(paths) != 1:
-            hub = "a GAIP hub" if s.protocol == 'GAIP' else "a HiPNUC hub"
-            raise InputError(f"{hub} needs one port, got {len(paths)}", field="ports")
-        return specs_for_ports(PROTOCOL_NAMES[s.protocol], paths)
-    if len(paths) != len(IMU_NAMES):
-        raise InputError(f"WitMotion needs {len(IMU_NAMES)} ports in sensor order ({', '.join(IMU_NAMES)}), "
-                         f"got {len(paths)}", field="ports")
-    return specs_for_ports("witmotion", paths)
-
-
-def prefill_from_preferences(s):
-    """An empty Ports field takes the preferences' port and protocol (the user's usual sensors)."""
-    prefs = baking.preferences()
-    if prefs is not None and prefs.port and not s.ports.strip():
-        s.protocol = prefs.protocol.upper()
-        s.ports = prefs.port
-
-
-def takes_folder(s):
-    """The scene's Takes folder, else the preferences' take folder, else gaip_takes beside the .blend
-    (Blender's user data folder for an unsaved file)."""
-    if s.takes_dir:
-        return Path(bpy.path.abspath(s.takes_dir))
-    prefs = baking.preferences()
-    if prefs is not None and prefs.take_folder:
-        return Path(bpy.path.abspath(prefs.take_folder))
-    if bpy.data.filepath:
-        return Path(bpy.path.abspath("//gaip_takes"))
-    return Path(bpy.utils.user_resource('DATAFILES', path="gaip_takes", create=True))
-
-
-def safe_name(name):
-    from ..gaip_blender.take_solve import take_name
-    cleaned = re.sub(r"[^\w\-. ]+", "_", name).strip(" .") or "take"
-    return take_name(cleaned + EXTENSION)
-
-
-def next_take_path(s):
-    """A file name no take file and no Action uses yet: <name>_001.gtake, _002, ..."""
-    folder = takes_folder(s)
-    base = safe_name(s.take_name)
-    for k in range(1, 10000):
-        name = f"{base}_{k:03d}"
-        if not (folder / (name + EXTENSION)).exists() and name not in bpy.data.actions:
-            return folder / (name + EXTENSION)
-    raise InputError("no free take name left", path=folder)
-
-
-def target_armature(context):
-    """The live target, else the settings' armature, else the active armature (or None)."""
-    obj = live_runtime.get().target_object() or settings(context).target
-    if obj is None and context.active_object is not None and context.active_object.type == 'ARMATURE':
-        obj = context.active_object
-    return obj
-
-
 def _session_or_report(op):
     sess = live_runtime.get().session
     if sess is None:
         op.report({'ERROR'}, "not connected: press Connect first")
     return sess
-
-
-def finish_recording(context, rec):
-    """A stopped Recording -> take list entry, and its online poses as the take's Action."""
-    from ..gaip_blender.take_solve import SolvedTake, take_name
-    from ..gaip_blender.takefile import read_take
-    s = settings(context)
-    item = s.takes.add()
-    item.name = take_name(rec.path)
-    item.filepath = str(rec.path)
-    item.frames = rec.frames
-    item.mode = ""
-    s.takes_index = len(s.takes) - 1
-    obj = target_armature(context)
-    if rec.poses is None or obj is None or not rec.frames:
-        return item, None
-    take = read_take(rec.path)
-    n = min(len(take), len(rec.poses))
-    sess_fps = take.fps
-    solved = SolvedTake(path=str(rec.path), name=item.name, fps=sess_fps, pose=rec.poses[:n],
-                        filled=~take.valid[:n], mode="online", source_fps=sess_fps,
-                        notes=[f"{rec.missing_poses} poses held"] if rec.missing_poses else [])
-    action = baking.write_take_action(obj, solved)
-    action["gaip_live"] = True
-    item.action = action.name
-    item.mode = "online"
-    baking.set_scene_timing(context.scene, action["gaip_scene_fps"], action["gaip_frame_end"])
-    return item, action
 
 
 def _take_item(op, context):
@@ -266,7 +170,7 @@ class GAIP_OT_live_simulator(bpy.types.Operator):
     bl_label = "Start simulator"
 
     def execute(self, context):
-        from ..gaip_blender.commands.simulate import load_motion
+        from ..gaip_blender.devices.simulator_input import load_motion
         from ..gaip_blender.devices.simulator import Simulator
         rt = live_runtime.get()
         s = settings(context)
@@ -278,7 +182,7 @@ class GAIP_OT_live_simulator(bpy.types.Operator):
             return {'CANCELLED'}
         try:
             ori, acc, valid, fps = load_motion(bpy.path.abspath(s.sim_take))
-            sim = Simulator(ori, acc, fps, protocol=PROTOCOL_NAMES[s.protocol],
+            sim = Simulator(ori, acc, fps, protocol=protocols.get(s.protocol).name,
                             hold_s=s.countdown_s + s.hold_s + 0.5 * s.transition_s,
                             tpose_s=0.5 * s.transition_s + s.tpose_s + 1.0, loop=True, valid=valid)
             sim.start()

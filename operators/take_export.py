@@ -1,7 +1,7 @@
 """Operator "Export take" (gaip.take_export): the selected take of the Takes list to BVH or FBX.
 
 The take's Action is played by the armature that uses it (else the live target or the active
-armature) and written with Blender's own exporters (operators.export_take). The file browser starts
+armature) and written with Blender's own exporters (blender.export_take). The file browser starts
 at <takes folder>/<take>.bvh|.fbx.
 """
 from pathlib import Path
@@ -9,7 +9,7 @@ from pathlib import Path
 import bpy
 
 from ..gaip_blender.errors import GaipError
-from .export_take import export_take
+from ..blender.export_take import export_take
 
 FORMAT_ITEMS = (
     ('BVH', "BVH", "Biovision hierarchy: the armature's motion only"),
@@ -23,7 +23,7 @@ def take_armature(context, action):
              and o.animation_data.action == action]
     if users:
         return users[0]
-    from .live import target_armature
+    from ..blender.live_takes import target_armature
     return target_armature(context)
 
 

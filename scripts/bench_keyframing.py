@@ -14,9 +14,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT))
 
 
 def main(argv=None):
@@ -25,14 +22,14 @@ def main(argv=None):
     args = ap.parse_args(argv)
     os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="gaip-bench-")
     import bpy
-    from conftest import load_extension_package
-    from gaip_blender import blender_space
-    from gaip_blender.fk import forward_kinematics
-    from gaip_blender.rotations import axis_angle_to_matrix
+    import gaip_mocap as ext
+    from gaip_mocap.blender import armature, keyframing  # noqa: F401
+    from gaip_mocap.gaip_blender import blender_space
+    from gaip_mocap.gaip_blender.fk import forward_kinematics
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
 
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    ext = load_extension_package()
-    arm = ext.operators.armature
+    arm = ext.blender.armature
     obj = arm.build_smpl_armature(bpy.context.scene.collection, "Bench", "smpl")
     rng = np.random.default_rng(0)
     local = axis_angle_to_matrix(rng.normal(scale=0.6, size=(args.frames, 24, 3)))
@@ -43,7 +40,7 @@ def main(argv=None):
     quats, loc = amap.convert(local, trans)
     t1 = time.perf_counter()
     frames = 1 + np.arange(args.frames, dtype=float)
-    ext.operators.keyframing.write_pose_action(obj, "bench", quats, frames, root_locations=loc,
+    ext.blender.keyframing.write_pose_action(obj, "bench", quats, frames, root_locations=loc,
                                                root_bone=amap.root)
     t2 = time.perf_counter()
     keys = args.frames * (24 * 4 + 3)

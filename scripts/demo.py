@@ -14,7 +14,7 @@ The scene holds three SMPL armatures side by side, each with a simple skinned st
 can render it: the take's ground truth (left), the offline bake (middle), the online bake (right).
 """
 import argparse
-import importlib.util
+import importlib
 import os
 import platform
 import sys
@@ -25,10 +25,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from gaip_blender.blender_space import rest_bone_layout  # noqa: E402
-from gaip_blender.skeleton import PARENTS  # noqa: E402
+from gaip_mocap.gaip_blender.blender_space import rest_bone_layout
+from gaip_mocap.gaip_blender.skeleton import PARENTS
 
 DEFAULT_TAKE = ROOT / "examples" / "cmu94_indian_dance.gtake"
 SPACING = 1.5  # metres between the three figures (T-pose arms must not overlap)
@@ -56,17 +55,11 @@ def load_extension(bpy, dist):
         print(f"[demo] installed and enabled {zips[-1].name}")
         ext = sys.modules["bl_ext.user_default.gaip_mocap"]
     else:
-        spec = importlib.util.spec_from_file_location("gaip_mocap", ROOT / "__init__.py",
-                                                      submodule_search_locations=[str(ROOT)])
-        ext = importlib.util.module_from_spec(spec)
-        sys.modules["gaip_mocap"] = ext
-        spec.loader.exec_module(ext)
+        import gaip_mocap as ext  # the source tree, as the development install names it
         ext.register()
         print("[demo] no built zip for this platform: using the source tree")
-    import importlib as il
-    for sub in ("operators.baking", "operators.armature", "gaip_blender.importers", "gaip_blender.metrics",
-                "gaip_blender.take_solve"):
-        il.import_module(f"{ext.__name__}.{sub}")
+    for sub in ("blender.baking", "blender.armature", "gaip_blender.importers", "gaip_blender.take_solve"):
+        importlib.import_module(f"{ext.__name__}.{sub}")
     return ext
 
 
@@ -79,8 +72,7 @@ def pick_model(ext, override):
         path = base / "models" / "gaip.onnx"
         if path.is_file() and path.with_suffix(".json").is_file():
             return path, f"shipped model {path}"
-    sys.path.insert(0, str(ROOT / "tests"))
-    from onnx_fixture import export_tiny_model
+    from gaip_mocap.devtools.tiny_model import export_tiny_model
     onnx_path, _ = export_tiny_model(Path(tempfile.mkdtemp(prefix="gaip-demo-model-")), hidden=32)
     banner = "!" * 78
     print(f"[demo] {banner}\n[demo] NO SHIPPED MODEL YET (models/gaip.onnx is missing): baking with a tiny "
@@ -162,8 +154,8 @@ def facing_yaw(gt_pose, view=np.radians(25.0)):
 
 def build_scene(bpy, ext, take_path, model_path):
     """Three armatures: ground truth, offline bake, online bake. Returns (figures, baked results)."""
-    baking = ext.operators.baking
-    armature = ext.operators.armature
+    baking = ext.blender.baking
+    armature = ext.blender.armature
     scene = bpy.context.scene
     engine = baking.get_engine(model_path)
     rec = ext.gaip_blender.importers.load_imu_file(take_path)
@@ -173,7 +165,7 @@ def build_scene(bpy, ext, take_path, model_path):
         obj = armature.build_smpl_armature(scene.collection, name, "smpl", location=((k - 1) * SPACING, 0, 0))
         obj.rotation_euler = (0.0, 0.0, yaw)
         obj.color = (*color, 1.0)
-        body = stick_mesh(bpy, obj, ext.operators.armature.ArmatureMap(obj).names)
+        body = stick_mesh(bpy, obj, ext.blender.armature.ArmatureMap(obj).names)
         body.color = (*color, 1.0)
         label(bpy, scene, mode, ((k - 1) * SPACING, 0.0, 0.78), color)
         figures[mode] = obj
@@ -194,8 +186,8 @@ def build_scene(bpy, ext, take_path, model_path):
 
 def report_accuracy(ext, bpy, results, rec):
     """Joint-angle error of each bake against the take's ground truth (the take's own motion)."""
-    metrics = ext.gaip_blender.metrics
-    engine = ext.operators.baking.get_engine(bpy.context.scene["gaip_demo_model_path"])  # cached
+    from gaip_mocap.mocap_data import metrics  # a developer tool, not in the zip
+    engine = ext.blender.baking.get_engine(bpy.context.scene["gaip_demo_model_path"])  # cached
     scores = {}
     for mode, res in results.items():
         sol = ext.gaip_blender.take_solve.solve_take(res.path, engine, mode)

@@ -4,7 +4,7 @@ synthesised to six IMUs at 60 fps by `python -m gaip_blender synth` (clean senso
 
     python scripts/make_example_take.py [--source BVH] [--seconds 10] [--out examples/...gtake]
 
-Subject 94 is a validation subject of the corpus (gaip_blender.corpus.VAL_SUBJECTS): the shipped model
+Subject 94 is a validation subject of the corpus (mocap_data.corpus.VAL_SUBJECTS): the shipped model
 never trained on it. Attribution: examples/ATTRIBUTION.md.
 """
 import argparse

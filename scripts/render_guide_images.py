@@ -7,7 +7,7 @@ imu_synth sensor sites, the example take, retarget_onto), so re-running it after
 the guide true. --quick renders tiny images (for the test); the default size keeps each PNG small.
 """
 import argparse
-import importlib.util
+import importlib
 import math
 import os
 import sys
@@ -39,17 +39,13 @@ RIG = (0.85, 0.55, 0.35)
 
 
 def load_extension():
-    """The repository root imported as a package (as Blender would import the extension)."""
-    name = "gaip_mocap_guide"
-    spec = importlib.util.spec_from_file_location(name, ROOT / "__init__.py",
-                                                  submodule_search_locations=[str(ROOT)])
-    ext = importlib.util.module_from_spec(spec)
-    sys.modules[name] = ext
-    spec.loader.exec_module(ext)
-    for sub in ("operators.armature", "operators.mannequin", "operators.retarget_rig", "gaip_blender.imu_synth",
+    """The source tree's extension package, as the development install names it (gaip_mocap), with the
+    modules the images use imported."""
+    import gaip_mocap
+    for sub in ("blender.armature", "blender.mannequin_mesh", "blender.retarget_apply", "mocap_data.imu_synth",
                 "gaip_blender.importers", "gaip_blender.mannequin", "gaip_blender.blender_space"):
-        importlib.import_module(f"{name}.{sub}")
-    return ext
+        importlib.import_module(f"gaip_mocap.{sub}")
+    return gaip_mocap
 
 
 class Renderer:
@@ -101,8 +97,8 @@ class Renderer:
         return obj
 
     def smpl_figure(self, scene, name, x=0.0, color=BODY):
-        arm = self.ext.operators.armature.build_smpl_armature(scene.collection, name, "smpl", location=(x, 0, 0))
-        body = self.ext.operators.mannequin.build_mannequin(arm)
+        arm = self.ext.blender.armature.build_smpl_armature(scene.collection, name, "smpl", location=(x, 0, 0))
+        body = self.ext.blender.mannequin_mesh.build_mannequin(arm)
         body.color = (*color, 1.0)
         return arm, body
 
@@ -155,8 +151,8 @@ def example_motion(ext):
     rec = ext.gaip_blender.importers.load_imu_file(TAKE)
     model = ROOT / "models" / "gaip.onnx"
     if model.is_file() and model.with_suffix(".json").is_file():
-        from gaip_blender.engine import Engine
-        from gaip_blender.take_solve import solve_take
+        from gaip_mocap.gaip_blender.engine import Engine
+        from gaip_mocap.gaip_blender.take_solve import solve_take
         return solve_take(TAKE, Engine(model)).pose, "baked offline with the shipped model"
     if rec.gt_pose is None:
         raise SystemExit(f"{TAKE} has no reference motion and no model is shipped")
@@ -179,7 +175,7 @@ def img_sensor_placement(r, out):
     ext = r.ext
     scene = r.reset()
     arm, _ = r.smpl_figure(scene, "Body")
-    synth, space = ext.gaip_blender.imu_synth, ext.gaip_blender.blender_space
+    synth, space = ext.mocap_data.imu_synth, ext.gaip_blender.blender_space
     skel = ext.gaip_blender.skeleton
     eye = np.broadcast_to(np.eye(3), (1, 24, 3, 3))
     rest = skel.rest_joints()[None]
@@ -213,7 +209,7 @@ def img_example_take(r, out, count=5):
         x = (k - (count - 1) / 2) * spacing
         arm, _ = r.smpl_figure(scene, f"Pose{k}", x=x)
         arm.rotation_euler = (0.0, 0.0, yaw)
-        ext.operators.armature.apply_smpl_pose(arm, local[f])
+        ext.blender.armature.apply_smpl_pose(arm, local[f])
         r.label(scene, f"{f / 60:.1f} s", (x, 0, LABEL_Z), size=0.12)
     r.camera(scene, (0, 0, CENTER_Z), count * spacing + 0.6)
     print(f"[guide] example-take: {note}, frames {list(frames)}")
@@ -223,10 +219,10 @@ def img_example_take(r, out, count=5):
 def mixamo_rig(bpy, scene, name, x, arm_down_deg=40.0):
     """A Mixamo-named rig ("mixamorig:Hips", ...) on SMPL-like joints with the arms lowered (A-pose),
     rolls as an FBX import leaves them (random here), bone lengths in centimetres, object scale 0.01."""
-    from gaip_blender.retarget_rig import MIXAMO
-    from gaip_blender.rotations import axis_angle_to_matrix
-    from gaip_blender.blender_space import smpl_to_blender
-    from gaip_blender.skeleton import PARENTS, rest_joints
+    from gaip_mocap.gaip_blender.retarget_rig import MIXAMO
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+    from gaip_mocap.gaip_blender.blender_space import smpl_to_blender
+    from gaip_mocap.gaip_blender.skeleton import PARENTS, rest_joints
     j = rest_joints()[:22].copy()
     for sh, sign in ((16, 1.0), (17, -1.0)):
         down = axis_angle_to_matrix(np.array([0.0, 0.0, -sign * math.radians(arm_down_deg)]))
@@ -266,13 +262,13 @@ def img_retarget_mixamo(r, out):
     yaw = _facing_yaw(local)
     src, _ = r.smpl_figure(scene, "SMPL", x=-1.3)
     src.rotation_euler = (0.0, 0.0, yaw)
-    ext.operators.armature.apply_smpl_pose(src, local[f])
+    ext.blender.armature.apply_smpl_pose(src, local[f])
     rest = mixamo_rig(bpy, scene, "RigRest", 0.0)
     r.bone_sticks(scene, rest, 0.5, RIG)  # radius in the rig's centimetre units
     rig = mixamo_rig(bpy, scene, "Rig", 1.3)
     rig.rotation_euler = (0.0, 0.0, yaw)
     r.bone_sticks(scene, rig, 0.5, RIG)
-    action, _ = ext.operators.retarget_rig.retarget_onto(rig, local[f:f + 1], None)
+    action, _ = ext.blender.retarget_apply.retarget_onto(rig, local[f:f + 1], None)
     scene.frame_set(1)
     r.label(scene, "take on SMPL", (-1.3, 0, LABEL_Z))
     r.label(scene, "Mixamo rig at rest", (0.0, 0, LABEL_Z))
@@ -292,7 +288,6 @@ def main(argv=None):
     ap.add_argument("--only", nargs="+", choices=sorted(IMAGES), default=None)
     args = ap.parse_args(argv)
     os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="gaip-guide-blender-user-"))
-    sys.path.insert(0, str(ROOT))
     import bpy
     ext = load_extension()
     r = Renderer(bpy, ext, QUICK_SIZE if args.quick else SIZE)

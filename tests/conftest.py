@@ -3,7 +3,6 @@
 Blender's user directories are redirected to a temporary folder before anything can import bpy,
 so tests never read or write the developer's own Blender preferences or extensions.
 """
-import importlib.util
 import os
 import signal
 import sys
@@ -13,29 +12,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-DEV_PACKAGE = "gaip_mocap_dev"  # the repo root imported as a package, the way Blender would
 
 os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="gaip-test-blender-user-")
 
 
 def load_extension_package():
-    """Import the repository root (the extension) as package DEV_PACKAGE; returns the module."""
-    if DEV_PACKAGE in sys.modules:
-        return sys.modules[DEV_PACKAGE]
-    spec = importlib.util.spec_from_file_location(
-        DEV_PACKAGE, ROOT / "__init__.py", submodule_search_locations=[str(ROOT)])
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[DEV_PACKAGE] = module
-    try:
-        spec.loader.exec_module(module)
-        # The root __init__ imports the Blender layer lazily (in register); tests want it now.
-        for sub in ("operators", "operators.armature", "operators.keyframing", "ui"):
-            importlib.import_module(f"{DEV_PACKAGE}.{sub}")
-    except BaseException:
-        for name in [n for n in sys.modules if n == DEV_PACKAGE or n.startswith(DEV_PACKAGE + ".")]:
-            del sys.modules[name]
-        raise
-    return module
+    """The extension package under its development name (gaip_mocap, the editable install of
+    pyproject.toml), with its Blender layer imported: the root __init__ imports it lazily, in register."""
+    import gaip_mocap
+    from gaip_mocap import operators, ui  # noqa: F401
+    from gaip_mocap.blender import armature, keyframing  # noqa: F401
+    return gaip_mocap
 
 
 def default_sigint():

@@ -6,7 +6,7 @@ live tick redraws the sidebar ~10 times a second while connected. `sensor_rows` 
 """
 import bpy
 
-from ..operators import live_runtime
+from ..blender import live_runtime
 
 STATE_ICONS = {"ok": 'CHECKMARK', "stale": 'TIME', "lost": 'ERROR', "waiting": 'QUESTION'}
 

@@ -1,18 +1,9 @@
-"""Extension preferences (Edit > Preferences > Add-ons > GAIP Mocap).
-
-Other modules read them with `get_preferences(context)`; it returns None when the extension runs
-unregistered (tests that import the package without enabling it), so callers keep their defaults.
-"""
+"""Extension preferences (Edit > Preferences > Add-ons > GAIP Mocap); read them with
+blender.preferences.get_preferences."""
 import bpy
 
-# The extension's own package: this module is <package>.ui.preferences.
-PACKAGE = __package__.rpartition(".")[0]
-
-PROTOCOL_ITEMS = (
-    ('gaip', "GAIP line", "One hub with all six sensors on one port, GAIP's text line protocol"),
-    ('witmotion', "WitMotion", "WitMotion WT901 family: one sensor per port, 11-byte frames"),
-    ('hipnuc', "HiPNUC HI221", "HiPNUC HI221 hub: up to 8 wireless nodes on one port, binary frames with CRC"),
-)
+from ..blender.preferences import PACKAGE
+from ..gaip_blender.devices import protocols
 
 
 class GAIP_AP_preferences(bpy.types.AddonPreferences):
@@ -23,7 +14,7 @@ class GAIP_AP_preferences(bpy.types.AddonPreferences):
         description="ONNX model used to solve takes and for live preview when the bake or live Model "
                     "field is empty (empty: the model shipped with the extension)")
     protocol: bpy.props.EnumProperty(
-        name="Protocol", items=PROTOCOL_ITEMS, default='gaip',
+        name="Protocol", items=protocols.enum_items(), default=protocols.get(protocols.GAIP).enum_key,
         description="Serial protocol of your sensors, set with Port when Connect finds the Ports field empty")
     port: bpy.props.StringProperty(
         name="Port", default="",
@@ -47,13 +38,6 @@ class GAIP_AP_preferences(bpy.types.AddonPreferences):
         col.prop(self, "port")
         layout.prop(self, "fps")
         layout.prop(self, "take_folder")
-
-
-def get_preferences(context=None):
-    """The extension's AddonPreferences, or None if it is not enabled as an add-on."""
-    context = context or bpy.context
-    addon = context.preferences.addons.get(PACKAGE)
-    return addon.preferences if addon is not None else None
 
 
 CLASSES = (GAIP_AP_preferences,)

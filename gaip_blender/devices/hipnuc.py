@@ -1,47 +1,38 @@
-"""HiPNUC HI221 hub: up to 8 wireless nodes over one port, binary frames with a CRC (FACTS §7).
-Spec precise enough for firmware: docs/hipnuc-protocol.md.
+"""HiPNUC IMUs: the HI221 hub (up to 8 wireless nodes on one port) and single HI226/HI229 modules.
+Layouts and their vendor sources: docs/hipnuc-protocol.md; record structs: hipnuc_records.
 
-Frame (all integers little-endian):
+Frame (little-endian): 0x5A 0xA5 | len u16 | crc u16 | payload (len bytes), crc = CRC-16/XMODEM
+over the 4 header bytes then the payload (products `drivers/hipnuc_dec.c` `decode_hipnuc`,
+`hipnuc_crc16`). The payload is a sequence of tagged records; samples come from:
+- 0x91 (one node: id, acc in g, quaternion w x y z, system time ms): a single module, or
+- 0x62 (current HI221 gateways): header (gateway id, N) + N 0x91 records, or
+- legacy HI221 gateways: 0x61 (slot count N, default 8) + 0x71 (N float quaternions) + 0x75
+  (N int16 accelerations in 0.001 g), slot-indexed: slot i is the node with user id i.
+A tag the vendor does not define is skipped one byte at a time, as the vendor's decoders do
+(counted `unknown` once per run of skipped bytes); other known records are stepped over whole.
+A record that overruns the payload counts `malformed` and parsing goes on one byte further.
 
-    0x5A 0xA5 | len u16 | crc u16 | payload (len bytes)
+One sample per node with a usable quaternion and acceleration; `sensor` = node id (legacy: slot),
+`t_device` = the 0x91 system time (unwrapped, seconds), NaN for legacy frames.
 
-crc = CRC-16/XMODEM (poly 0x1021, init 0x0000, no reflection, no final xor) over the 4 header
-bytes `5A A5 len_lo len_hi` followed by the payload (the crc field itself is skipped). This is the
-scheme HiPNUC documents for its serial frames; it is an assumption here, not checked against a
-real HI221 (the simulator and the tests use this very function).
-
-Payload: a sequence of tagged records.
-- 0x71 quaternions:   0x71, N u8, then N x (node id u8, W X Y Z float32): node sensor -> hub world
-- 0x75 accelerations: 0x75, N u8, then N x (node id u8, X Y Z int16 in 0.001 g): accelerometer
-  reading in the node's sensor frame, gravity included (+1000 on the axis pointing up at rest)
-A record whose declared size overruns the payload is `malformed`; a tag this decoder does not know
-has no known length, so parsing of that payload stops there (`unknown`), keeping the records
-before it. The record layouts are this project's reading of FACTS §7 and are not verified on
-hardware either.
-
-One sample per node per frame that carries both its quaternion and its acceleration (a node with
-only one of them counts `incomplete`); `sensor` = node id, no device clock (t_device NaN).
-
-World frame: HiPNUC reports North-West-Up (x north, y west, z up). That is a right-handed z-up
-frame, i.e. exactly what `sample` expects from every device: only the heading is fixed to north,
-and calibration (heading hold) measures the heading anyway. So quaternions pass through unchanged
-and gravity is removed along z, as for WitMotion and the GAIP hub.
+World frame: HiPNUC reports North-West-Up, a right-handed z-up frame, which is what `sample`
+expects from every device (calibration measures the heading anyway): quaternions pass through and
+gravity is removed along z.
 """
 import math
 import struct
 
 import numpy as np
 
+from . import hipnuc_records as rec
 from .sample import STANDARD_GRAVITY, DecoderStats, Sample, free_acceleration
 
 SYNC = b"\x5a\xa5"
 HEADER_LEN = 6
-MAX_PAYLOAD = 512           # 8 nodes with both records take 196 bytes; longer is a false start
-MAX_NODES = 8
-TAG_QUAT, TAG_ACC = 0x71, 0x75
-QUAT_ITEM = struct.Struct("<B4f")     # 17 bytes
-ACC_ITEM = struct.Struct("<B3h")      # 7 bytes
-ACC_LSB_G = 0.001
+MAX_PAYLOAD = 1023          # the vendor's Python reader's limit; 8 nodes in 0x62 take 616 bytes
+MAX_NODES = 8               # per HI221 gateway, HiPNUC's HI221 user guide
+ACC_LSB_G = rec.RF_ACC_LSB_G
+LAYOUTS = ("0x62", "legacy")
 
 
 def _crc_table():
@@ -76,20 +67,30 @@ def encode_frame(payload):
     return head + struct.pack("<H", frame_crc(head, payload)) + payload
 
 
-def encode_nodes(nodes):
-    """nodes: [(node id, quat wxyz sensor -> NWU, f_sensor m/s^2 gravity included)] -> one frame."""
+def encode_nodes(nodes, layout="0x62", system_time_ms=0, gateway_id=0, slots=None):
+    """One gateway frame. nodes: [(node id, quat wxyz sensor -> NWU, f_sensor m/s^2 gravity included
+    [, gyro deg/s])]. layout "0x62": a 0x91 record per node; "legacy": 0x61 + 0x71 + 0x75 with
+    `slots` slots (default: highest id + 1), node id = slot, slots without a node left zero."""
     nodes = list(nodes)
     if len(nodes) > MAX_NODES:
         raise ValueError(f"a HI221 hub carries at most {MAX_NODES} nodes, got {len(nodes)}")
-    quat = bytearray([TAG_QUAT, len(nodes)])
-    acc = bytearray([TAG_ACC, len(nodes)])
-    for nid, q, f in nodes:
+    if layout not in LAYOUTS:
+        raise ValueError(f"HiPNUC layout must be one of {LAYOUTS}, not {layout!r}")
+    items = []
+    for nid, q, f, *gyro in nodes:
         q = np.asarray(q, dtype=np.float64)
-        q = q / np.linalg.norm(q)
-        quat += QUAT_ITEM.pack(int(nid), *q)
-        raw = np.asarray(f, dtype=np.float64) / (STANDARD_GRAVITY * ACC_LSB_G)
-        acc += ACC_ITEM.pack(int(nid), *(int(max(-32768, min(32767, round(v)))) for v in raw))
-    return encode_frame(bytes(quat) + bytes(acc))
+        items.append((int(nid), q / np.linalg.norm(q), np.asarray(f, dtype=np.float64) / STANDARD_GRAVITY,
+                      gyro[0] if gyro else (0.0, 0.0, 0.0)))
+    if layout == "0x62":
+        return encode_frame(rec.pack_gw((rec.pack_hi91(nid, q, a, g, system_time_ms=system_time_ms)
+                                         for nid, q, a, g in items), gateway_id))
+    n_slots = slots if slots is not None else max((nid for nid, *_ in items), default=-1) + 1
+    table = [None] * n_slots
+    for nid, q, a, _ in items:
+        if not 0 <= nid < n_slots:
+            raise ValueError(f"legacy HI221 frames are slot-indexed: node id {nid} is outside 0..{n_slots - 1}")
+        table[nid] = (q, a)
+    return encode_frame(rec.pack_legacy(table, gateway_id))
 
 
 class HipnucDecoder:
@@ -98,9 +99,11 @@ class HipnucDecoder:
     def __init__(self):
         self.stats = DecoderStats()
         self._buf = bytearray()
+        self._clock = {}        # node id -> (last system_time ms, wraps)
 
     def reset(self):
         self._buf.clear()
+        self._clock.clear()
 
     def feed(self, data, t_arrival):
         buf = self._buf
@@ -144,40 +147,75 @@ class HipnucDecoder:
 
     def _payload(self, p, t):
         st = self.stats
-        quats, accs = {}, {}
-        k = 0
+        out = []
+        slots, rf_quat, rf_acc = rec.LEGACY_DEFAULT_SLOTS, None, None
+        k, skipping = 0, False
         while k < len(p):
             tag = p[k]
-            if tag not in (TAG_QUAT, TAG_ACC):
-                st.unknown += 1
-                break
-            if k + 2 > len(p):
-                st.malformed += 1
-                break
-            count = p[k + 1]
-            item = QUAT_ITEM if tag == TAG_QUAT else ACC_ITEM
-            end = k + 2 + count * item.size
-            if count > MAX_NODES or end > len(p):
-                st.malformed += 1
-                break
-            for values in item.iter_unpack(p[k + 2:end]):
-                (quats if tag == TAG_QUAT else accs)[values[0]] = values[1:]
-            k = end
-        out = []
-        for nid, q in quats.items():
-            a = accs.get(nid)
-            if a is None:
-                st.incomplete += 1
+            size = rec.record_size(p, k, slots)
+            if size is None:
+                if not skipping:
+                    st.unknown += 1
+                skipping = True
+                k += 1
                 continue
-            if not all(math.isfinite(c) for c in q):
+            skipping = False
+            if k + size > len(p):
                 st.malformed += 1
+                k += 1
                 continue
-            norm = math.sqrt(sum(c * c for c in q))
-            if not 0.9 <= norm <= 1.1:
-                st.malformed += 1
-                continue
-            quat = np.array(q, dtype=np.float64) / norm
-            f_sensor = np.array(a, dtype=np.float64) * (ACC_LSB_G * STANDARD_GRAVITY)
-            out.append(Sample(nid, t, quat, free_acceleration(quat, f_sensor)))
-        st.incomplete += sum(1 for nid in accs if nid not in quats)
+            if tag == rec.TAG_HI91:
+                self._node(out, rec.HI91.unpack_from(p, k), t)
+            elif tag == rec.TAG_GW:
+                for r in rec.gw_records(p, k):
+                    if r[0] == rec.TAG_HI91:
+                        self._node(out, r, t)
+                    elif r[0] != rec.TAG_NULL:
+                        st.malformed += 1
+            elif tag == rec.TAG_EXT:
+                slots = rec.ext_slots(p, k)
+            elif tag == rec.TAG_RF_QUAT:
+                rf_quat = rec.rf_slots(p, k, rec.RF_QUAT, slots)
+            elif tag == rec.TAG_RF_ACC:
+                rf_acc = rec.rf_slots(p, k, rec.RF_ACC, slots)
+            k += size
+        if rf_quat is not None or rf_acc is not None:
+            self._legacy(out, rf_quat, rf_acc, t)
         return out
+
+    def _node(self, out, r, t):
+        nid, t_ms, acc_g, quat = r[1], r[5], r[6:9], r[18:22]
+        s = self._sample(nid, t, quat, [a * STANDARD_GRAVITY for a in acc_g])
+        if s is not None:
+            out.append(s._replace(t_device=self._unwrap(nid, t_ms)))
+
+    def _legacy(self, out, rf_quat, rf_acc, t):
+        for nid in range(max(len(rf_quat or ()), len(rf_acc or ()))):
+            q = rf_quat[nid] if rf_quat is not None and nid < len(rf_quat) else None
+            a = rf_acc[nid] if rf_acc is not None and nid < len(rf_acc) else None
+            q_empty, a_empty = q is None or not any(q), a is None or not any(a)
+            if q_empty or a_empty:
+                # a slot with no node is all zeros: only a half-filled slot is worth counting
+                self.stats.incomplete += q_empty != a_empty
+                continue
+            s = self._sample(nid, t, q, [v * (ACC_LSB_G * STANDARD_GRAVITY) for v in a])
+            if s is not None:
+                out.append(s)
+
+    def _sample(self, nid, t, q, f_sensor):
+        if not all(math.isfinite(c) for c in (*q, *f_sensor)):
+            self.stats.malformed += 1
+            return None
+        norm = math.sqrt(sum(c * c for c in q))
+        if not 0.9 <= norm <= 1.1:
+            self.stats.malformed += 1
+            return None
+        quat = np.array(q, dtype=np.float64) / norm
+        return Sample(nid, t, quat, free_acceleration(quat, f_sensor))
+
+    def _unwrap(self, nid, t_ms):
+        last, wraps = self._clock.get(nid, (t_ms, 0))
+        if t_ms < last and last - t_ms > 0x80000000:
+            wraps += 1
+        self._clock[nid] = (t_ms, wraps)
+        return (t_ms + wraps * 0x100000000) * 1e-3

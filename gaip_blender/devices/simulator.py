@@ -11,7 +11,9 @@ What real hardware does, and so does this:
 Timeline (seconds from start): an optional calibration phase — `hold_s` with the held sensors in
 `hold_alignment` (others resting in the T-pose), then `tpose_s` of T-pose — then the motion.
 `phases` lists them. Ports: one pty per sensor for WitMotion, one for a hub (GAIP line or HiPNUC
-HI221: one binary frame per instant with every node sent then; garbage spoils that frame). With
+HI221: one binary frame per instant with every node sent then; garbage spoils that frame; the
+HiPNUC records are 0x62/0x91 as current gateways send, or with `hipnuc_layout="legacy"` the
+slot-indexed 0x61/0x71/0x75 of older firmware, where a dropped node leaves its slot zero). With
 `link_dir`, each port is also a stable symlink there (imu0..imu5 or hub0) that unplug()/replug()
 remove and re-create, like a udev name of a USB device.
 
@@ -108,9 +110,12 @@ class Simulator:
                  noise_deg=0.2, acc_noise=0.05, calibration_phase=True, hold_s=3.0, tpose_s=3.0,
                  held=DEFAULT_HELD, hold_alignment="model", shared_heading=True, loop=False, quat_order="wxyz",
                  link_dir=None, sensor_labels=IMU_NAMES, bad_gravity=(), moving_in_hold=(), keep_log=False,
-                 valid=None):
+                 valid=None, hipnuc_layout="0x62"):
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol must be one of {PROTOCOLS}, not {protocol!r}")
+        if hipnuc_layout not in hipnuc.LAYOUTS:
+            raise ValueError(f"hipnuc_layout must be one of {hipnuc.LAYOUTS}, not {hipnuc_layout!r}")
+        self.hipnuc_layout = hipnuc_layout
         ori = np.asarray(ori, dtype=np.float64)
         acc = np.asarray(acc, dtype=np.float64)
         if ori.ndim != 4 or ori.shape[2:] != (3, 3) or acc.shape != ori.shape[:2] + (3,) or len(ori) < 2:
@@ -144,7 +149,7 @@ class Simulator:
                        ("motion", t_motion, t_motion + (len(ori) - 1) / self.fps)]
         self.phases = [p for p in self.phases if p[2] > p[1]]
         self.duration = self.phases[-1][2]
-        self._hub_clock = float(self.rng.uniform(0, 4000))      # GAIP hub uptime at start, seconds
+        self._hub_clock = float(self.rng.uniform(0, 4000))      # hub uptime at start, seconds
         n_ports = self.n_sensors if protocol == "witmotion" else 1
         names = [f"imu{i}" for i in range(n_ports)] if protocol == "witmotion" else ["hub0"]
         self.ports = [_Port(os.path.join(link_dir, nm) if link_dir else None) for nm in names]
@@ -258,7 +263,7 @@ class Simulator:
                 t_us = int((self._hub_clock + t) * 1e6) & 0xFFFFFFFF
                 data = gaip_line.encode_sample(s, t_us, quat[s], f[s])
             else:
-                nodes.append((s, quat[s], f[s]))
+                nodes.append((s, quat[s], f[s], gyro))
                 data = b""
             if data and self.garbage and self.rng.random() < self.garbage:
                 data = self._spoil(data)
@@ -267,7 +272,8 @@ class Simulator:
                 self.log.append((t, s, quat[s], f[s]))
             out += data
         if nodes:
-            data = hipnuc.encode_nodes(nodes)
+            t_ms = int((self._hub_clock + t) * 1e3)
+            data = hipnuc.encode_nodes(nodes, self.hipnuc_layout, system_time_ms=t_ms, slots=self.n_sensors)
             if self.garbage and self.rng.random() < self.garbage:
                 data = self._spoil(data)
             out += data

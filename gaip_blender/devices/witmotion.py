@@ -1,4 +1,4 @@
-"""WitMotion WT901 family: one sensor per port, 11-byte frames (FACTS §7).
+"""WitMotion WT901 family: one sensor per port, 11-byte frames (WitMotion's protocol manual).
 
 Frame: 0x55, type, four int16 little-endian values, checksum = low byte of the sum of the first
 10 bytes. Types decoded here:
@@ -6,13 +6,18 @@ Frame: 0x55, type, four int16 little-endian values, checksum = low byte of the s
 - 0x52 angular rate  wx, wy, wz (/32768*2000 deg/s), voltage
 - 0x53 angles        roll, pitch, yaw (/32768*180 deg), version
 - 0x59 quaternion    q0..q3 (/32768)
+- 0x5F register read reply: four 16-bit registers (the answer to a read command), kept in
+  `register_reply`, never part of an output cycle
 Other valid types (0x50 time, 0x54 magnetometer, ...) are counted as frames and ignored.
 
 Orientation: a sample is emitted on every 0x59 frame together with the 0x51 acceleration of the
-same output cycle (received since the previous orientation frame); an orientation frame whose
-acceleration frame was lost (garbage, bad checksum) is dropped and counted `incomplete`. A port
-that sends 0x53 but no 0x59 (quaternion output disabled in the sensor's RSW register) falls back,
-after ANGLE_ONLY_AFTER angle frames without a quaternion, to emitting on 0x53 with
+same output cycle; an orientation frame whose acceleration frame was lost (garbage, bad checksum)
+is dropped and counted `incomplete`. The sensor sends each cycle's frames once, in a fixed order,
+so a frame type that repeats since the last 0x59 means a new cycle has begun: an acceleration
+from before it is stale and is never paired (that happens when one cycle's 0x59 and the next
+one's 0x51 are both lost). A port configured to send only 0x51 and 0x59 gives no such evidence.
+A port that sends 0x53 but no 0x59 (quaternion output disabled in the sensor's RSW register)
+falls back, after ANGLE_ONLY_AFTER angle frames without a quaternion, to emitting on 0x53 with
 R = Rz(yaw) Ry(pitch) Rx(roll). Nothing is emitted before the first 0x51.
 
 Quaternion scalar position (sources disagree): WitMotion's manual names the values Q0..Q3 and
@@ -37,13 +42,14 @@ from .sample import STANDARD_GRAVITY, DecoderStats, Sample, free_acceleration
 HEADER = 0x55
 FRAME_LEN = 11
 TYPE_TIME, TYPE_ACC, TYPE_GYRO, TYPE_ANGLE, TYPE_MAG, TYPE_QUAT = 0x50, 0x51, 0x52, 0x53, 0x54, 0x59
-KNOWN_TYPES = frozenset(range(0x50, 0x5B))
+TYPE_READ_REPLY = 0x5F
+KNOWN_TYPES = frozenset(range(0x50, 0x5B)) | {TYPE_READ_REPLY}
 ACC_RANGE_G = 16.0
 GYRO_RANGE_DPS = 2000.0
 ANGLE_RANGE_DEG = 180.0
 
 REG_SAVE, REG_RATE, REG_BAUD = 0x00, 0x03, 0x04
-RATE_CODES = {10: 0x06, 100: 0x09, 200: 0x0B}   # output rate Hz -> register value (FACTS §7)
+RATE_CODES = {10: 0x06, 100: 0x09, 200: 0x0B}   # output rate Hz -> register value
 BAUD_CODES = {115200: 0x06}
 UNLOCK = bytes([0xFF, 0xAA, 0x69, 0x88, 0xB5])
 
@@ -135,12 +141,15 @@ class WitMotionDecoder:
         self.gyro_dps = None
         self._saw_quat = False
         self._angles_without_quat = 0
+        self._cycle = set()     # frame types seen since the last 0x59
+        self.register_reply = None  # the newest 0x5F reply: four registers, unsigned
 
     def reset(self):
         """Forget partial bytes and the newest readings (a reconnect); keep counters and order."""
         self._buf.clear()
         self._acc = self._angles = self.gyro_dps = None
         self._angles_fresh = self._acc_fresh = False
+        self._cycle.clear()
 
     def feed(self, data, t_arrival):
         buf = self._buf
@@ -179,6 +188,13 @@ class WitMotionDecoder:
         return out
 
     def _handle(self, kind, v, t):
+        if kind == TYPE_READ_REPLY:
+            self.register_reply = tuple(x & 0xFFFF for x in v)
+            return None
+        if kind in self._cycle:         # a new output cycle began before this one's 0x59 came
+            self._acc_fresh = self._angles_fresh = False
+            self._cycle.clear()
+        self._cycle.add(kind)
         if kind == TYPE_ACC:
             self._acc = np.array(v[:3], dtype=np.float64) * (ACC_RANGE_G / 32768 * STANDARD_GRAVITY)
             self._acc_fresh = True
@@ -193,6 +209,7 @@ class WitMotionDecoder:
                 q = matrix_to_quat(euler_zyx_to_matrix(*self._angles))
                 return Sample(0, t, q, free_acceleration(q, self._acc))
         elif kind == TYPE_QUAT:
+            self._cycle.clear()
             self._saw_quat = True
             self._angles_without_quat = 0
             raw = np.array(v, dtype=np.float64) / 32768

@@ -7,7 +7,8 @@
 Per sensor: `<label>_qw,_qx,_qy,_qz` (calibrated bone orientation, unit quaternion w,x,y,z),
 `<label>_ax,_ay,_az` (free acceleration, m/s^2, gravity removed, world frame) and optionally
 `<label>_valid` (1/0). Labels are the six slot names or any alias (sensor_map.ALIASES), e.g.
-LeftForeArm. `time` (seconds) is optional when `# fps:` is given. An empty cell is a missing sample.
+LeftForeArm. `time` (seconds) is optional when `# fps:` is given; with it, rows are keyed at their
+time (a jump in time leaves missing frames). An empty cell is a missing sample.
 """
 import csv
 from pathlib import Path
@@ -17,8 +18,9 @@ import numpy as np
 from ..errors import InputError
 from ..rotations import quat_to_matrix
 from .mvnx import zup_rot_to_smpl, zup_vec_to_smpl
-from .recording import ImuRecording
+from .recording import ImuRecording, check_fps
 from .sensor_map import map_sensors
+from .timing import since_first
 
 FIELDS = ("qw", "qx", "qy", "qz", "ax", "ay", "az")
 
@@ -84,7 +86,7 @@ def load_csv(path, sensor_map=None):
     fps = _fps(meta, times, path)
     quat = data[..., :4]
     acc = data[..., 4:]
-    ori = quat_to_matrix(quat)  # NaN quaternions stay NaN: invalid samples for the engine
+    ori = quat_to_matrix(quat)  # NaN quaternions stay NaN; zero ones are marked invalid by conform
     frame = meta.get("frame", ("smpl", None))[0].lower()
     notes = []
     if frame == "zup":
@@ -93,7 +95,8 @@ def load_csv(path, sensor_map=None):
     elif frame != "smpl":
         raise InputError(f"unknown frame {frame!r} (smpl or zup)", path=path, line=meta["frame"][1], field="frame")
     return ImuRecording(path=str(path), name=Path(path).stem, fps=fps, acc=acc, valid=valid, ori=ori,
-                        quat=quat, calibrated=True, mapping=lines, timestamps=times, notes=notes)
+                        quat=quat, calibrated=True, mapping=lines,
+                        timestamps=None if times is None else since_first(times), notes=notes)
 
 
 def _is_number(cell):
@@ -107,14 +110,9 @@ def _is_number(cell):
 def _fps(meta, times, path):
     if "fps" in meta:
         value, line = meta["fps"]
-        try:
-            fps = float(value)
-        except ValueError:
-            raise InputError(f"fps {value!r} is not a number", path=path, line=line, field="fps") from None
-    elif times is not None and len(times) > 1 and np.isfinite(times).all():
-        fps = 1.0 / float(np.median(np.diff(times)))
-    else:
-        raise InputError("no frame rate: add a '# fps: 60' line or a time column", path=path)
-    if not np.isfinite(fps) or fps <= 0:
-        raise InputError(f"frame rate {fps} is not positive", path=path, field="fps")
-    return fps
+        return check_fps(value, path, line=line)
+    if times is not None and len(times) > 1 and np.isfinite(times).all():
+        with np.errstate(divide="ignore", over="ignore"):
+            fps = 1.0 / np.median(np.diff(times))
+        return check_fps(fps, path, field="time", what="the time column's frame rate")
+    raise InputError("no frame rate: add a '# fps: 60' line or a time column", path=path)

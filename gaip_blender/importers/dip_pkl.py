@@ -144,7 +144,7 @@ def load_dip_pkl(path, sensor_map=None):
                          f"(expected {len(names)})", path=path, field=missing[0])
     six = list(six)
     ori, acc = ori[:, six], acc[:, six]
-    valid = np.isfinite(ori).all(axis=(-1, -2)) & np.isfinite(acc).all(axis=-1)
+    valid = np.ones(acc.shape[:2], bool)  # NaN (DIP has them) and non-rotations are marked by conform
     gt_pose = None
     if "gt" in data:
         gt = _array(data, "gt", path, (3,))
@@ -152,6 +152,5 @@ def load_dip_pkl(path, sensor_map=None):
             raise InputError(f"gt has shape {gt.shape}, expected ({ori.shape[0]}, 72)", path=path, field="gt")
         gt_pose = axis_angle_to_matrix(np.nan_to_num(gt))
     lines = [f"{slot} <- {names[i]} ({fmt} sensor {i})" for slot, i in zip(IMU_NAMES, six)]
-    notes = [f"{int((~valid).sum())} samples are NaN (held by the engine)"] if not valid.all() else []
     return ImuRecording(path=str(path), name=Path(path).stem, fps=60.0, acc=acc, valid=valid, ori=ori,
-                        quat=None, calibrated=True, mapping=lines, gt_pose=gt_pose, notes=notes)
+                        quat=None, calibrated=True, mapping=lines, gt_pose=gt_pose)

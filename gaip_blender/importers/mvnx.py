@@ -3,7 +3,8 @@
 Read: `subject@frameRate`, the `<segments>` and `<sensors>` label lists, and per `type="normal"` frame
 `time` (ms), `orientation` (segments x w,x,y,z), `sensorOrientation` (sensors x w,x,y,z) and
 `sensorFreeAcceleration` (sensors x 3, m/s^2, gravity removed). Reference frames (`identity`,
-`tpose`, `tpose-isb`) are skipped. The file is parsed incrementally (bounded memory).
+`tpose`, `tpose-isb`) are skipped. The file is parsed incrementally (bounded memory). Frames are keyed
+at their `time`, so frames missing from the export leave missing frames, not a shift.
 
 Frames: Xsens' global frame is z-up (x forward/north, y left/west, z up); SMPL's is y-up (x left,
 y up, z forward). v_smpl = M v_xsens and R_smpl = M R_xsens M^T with M = [[0,1,0],[0,0,1],[1,0,0]].
@@ -22,9 +23,11 @@ import numpy as np
 
 from ..errors import InputError
 from ..rotations import orthonormalize, quat_to_matrix
+from ..sample_fill import QUAT_TOL
 from ..skeleton import IMU_NAMES
-from .recording import ImuRecording
+from .recording import ImuRecording, check_fps
 from .sensor_map import map_sensors
+from .timing import since_first
 
 ZUP_TO_SMPL = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 CALIBRATION_FRAMES = 150
@@ -67,7 +70,7 @@ def parse_mvnx(path):
                                          "MVNX with sensor data enabled", path=path, frame=frame_no)
                     g, s = len(segments), len(sensors)
                     try:
-                        times.append(float(elem.get("time", frame_no)))
+                        times.append(float(elem.get("time", "nan")))
                     except ValueError:  # found by fuzzing
                         raise InputError(f"frame time {elem.get('time')!r} is not a number", path=path,
                                          frame=frame_no, field="time") from None
@@ -88,10 +91,7 @@ def parse_mvnx(path):
         raise InputError(f"not readable XML ({exc})", path=path) from None
     if fps is None:
         raise InputError("no subject frameRate", path=path, field="frameRate")
-    try:
-        fps = float(fps)
-    except ValueError:
-        raise InputError(f"frameRate {fps!r} is not a number", path=path, field="frameRate") from None
+    fps = check_fps(fps, path, field="frameRate", what="frameRate")
     if not sensors:
         raise InputError("the file lists no sensors", path=path, field="sensors")
     if not times:
@@ -102,12 +102,19 @@ def parse_mvnx(path):
             "sensor_acc": np.array(sen_a).reshape(len(times), len(sensors), 3)}
 
 
+def _unit(quat):
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.abs(np.linalg.norm(quat, axis=-1) - 1.0) <= QUAT_TOL
+
+
 def zup_rot_to_smpl(rot):
-    return ZUP_TO_SMPL @ rot @ ZUP_TO_SMPL.T
+    with np.errstate(invalid="ignore", over="ignore"):  # inf * 0: an invalid sample stays invalid
+        return ZUP_TO_SMPL @ rot @ ZUP_TO_SMPL.T
 
 
 def zup_vec_to_smpl(vec):
-    return vec @ ZUP_TO_SMPL.T
+    with np.errstate(invalid="ignore", over="ignore"):
+        return vec @ ZUP_TO_SMPL.T
 
 
 def load_mvnx(path, sensor_map=None):
@@ -115,7 +122,7 @@ def load_mvnx(path, sensor_map=None):
     idx, lines = map_sensors(raw["sensors"], path, sensor_map)
     r_sensor = quat_to_matrix(raw["sensor_quat"][:, idx])  # (T,6,3,3) Xsens frame
     acc = zup_vec_to_smpl(raw["sensor_acc"][:, idx])
-    valid = np.isfinite(r_sensor).all(axis=(-1, -2)) & np.isfinite(acc).all(axis=-1)
+    valid = np.ones(acc.shape[:2], bool)  # NaN and zero quaternions are marked by conform
     notes = ["converted Xsens z-up to SMPL y-up (x<-y, y<-z, z<-x)"]
     seg_of = {lab: i for i, lab in enumerate(raw["segments"])}
     labels = [raw["sensors"][i] for i in idx]
@@ -126,9 +133,11 @@ def load_mvnx(path, sensor_map=None):
         with np.errstate(invalid="ignore", over="ignore"):
             rel = np.swapaxes(r_sensor[:n], -1, -2) @ r_seg[:n]
         ok = np.isfinite(rel).all(axis=(-1, -2))  # NaN/inf orientations would stop the SVD (found by fuzzing)
+        for q in (raw["sensor_quat"][:n, idx], raw["seg_quat"][:n, [seg_of[lab] for lab in labels]]):
+            ok &= _unit(q)  # a zero or scaled quaternion is an invalid sample, not a calibration pose
         if not ok.any(axis=0).all():
             slot = IMU_NAMES[int(np.flatnonzero(~ok.any(axis=0))[0])]
-            raise InputError(f"no finite sensor and segment orientation in the first {n} frames to calibrate "
+            raise InputError(f"no valid sensor and segment orientation in the first {n} frames to calibrate "
                              f"with", path=path, field=slot)
         r_off = orthonormalize(np.where(ok[..., None, None], rel, 0.0).sum(axis=0) / ok.sum(axis=0)[:, None, None])
         ori = zup_rot_to_smpl(r_sensor @ r_off)
@@ -139,4 +148,4 @@ def load_mvnx(path, sensor_map=None):
     quat_smpl[..., 1:] = quat_smpl[..., [2, 3, 1]]  # same change of frame, on the quaternion's vector part
     return ImuRecording(path=str(path), name=Path(path).stem, fps=raw["fps"], acc=acc, valid=valid,
                         ori=ori, quat=quat_smpl, calibrated=ori is not None, mapping=lines,
-                        timestamps=raw["time"] - raw["time"][0], notes=notes)
+                        timestamps=since_first(raw["time"]), notes=notes)

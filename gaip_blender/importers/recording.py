@@ -5,6 +5,8 @@ import numpy as np
 
 from ..errors import InputError
 
+FPS_MIN, FPS_MAX = 1.0, 1000.0  # Hz: what a body-worn IMU recording can plausibly run at
+
 
 @dataclass
 class ImuRecording:
@@ -19,8 +21,9 @@ class ImuRecording:
     mapping: list = field(default_factory=list)  # "slot <- source" lines, one per slot
     gt_pose: object = None  # (T,24,3,3) SMPL local rotations, or None
     gt_trans: object = None  # (T,3) metres, or None
-    timestamps: object = None  # (T,) seconds, or None
-    notes: list = field(default_factory=list)  # conversions applied, sensors ignored, ...
+    timestamps: object = None  # (T,) seconds since the recording's start, or None (a regular grid)
+    notes: list = field(default_factory=list)  # conversions, ignored sensors, damage, gaps, invalid samples
+    missing_frames: object = None  # (T,) bool: no record of the file at this frame time (a gap), or None
 
     def __len__(self):
         return int(self.acc.shape[0])
@@ -36,9 +39,13 @@ class ImuRecording:
         return "\n".join(self.mapping)
 
 
-def check_shapes(rec):
-    t = rec.acc.shape[0]
-    assert rec.acc.shape == (t, 6, 3) and rec.valid.shape == (t, 6)
-    assert rec.ori is None or rec.ori.shape == (t, 6, 3, 3)
-    assert rec.quat is None or rec.quat.shape == (t, 6, 4)
-    return rec
+def check_fps(value, path, field="fps", line=None, what="frame rate"):
+    """value as a float in [FPS_MIN, FPS_MAX] Hz, or an InputError naming the field."""
+    try:
+        fps = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{what} {value!r} is not a number", path=path, line=line, field=field) from None
+    if not FPS_MIN <= fps <= FPS_MAX:  # also refuses NaN
+        raise InputError(f"{what} {fps:g} Hz is outside {FPS_MIN:g}..{FPS_MAX:g} Hz", path=path, line=line,
+                         field=field)
+    return fps

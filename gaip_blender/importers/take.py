@@ -3,6 +3,8 @@
 The take stores raw sensor quaternions (sensor -> sensor world) and free accelerations in the sensor
 world. With a calibration the bone orientations are R_MB = R_GI R_IS R_BS and a_M = R_GI a_S - offset,
 each calibration applying from its first frame on. Without one, `ori` is None (raw `quat` only).
+The records keep their timestamps (`t`, seconds since the take start): load_imu_file places them on
+the frame grid these give, so damaged or lost records leave missing frames, not a shift.
 """
 import numpy as np
 
@@ -56,6 +58,8 @@ def load_take(path, sensor_map=None):
     notes = []
     if take.recovered_bytes:
         notes.append(f"recovered an interrupted take: dropped {take.recovered_bytes} bytes of damaged tail")
+    elif not take.complete:
+        notes.append("the take has no end record (the recording was interrupted); every record in it is kept")
     if take.damaged_records:
         notes.append(f"dropped {take.damaged_records} damaged records")
     extra = [lab for i, lab in enumerate(take.sensor_labels) if i not in idx]

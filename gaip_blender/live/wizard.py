@@ -1,4 +1,4 @@
-"""The calibration wizard: a clock-driven state machine around calibration.calibrate (FACTS §5).
+"""The calibration wizard: a clock-driven state machine around calibration.calibrate (docs/references.md#calibration).
 
   idle -> countdown_hold -> hold -> countdown_tpose -> tpose -> done | failed      (cancel: cancelled)
 

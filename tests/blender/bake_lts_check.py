@@ -17,14 +17,14 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 from conftest import load_extension_package  # noqa: E402
-from gaip_blender.blender_space import smpl_to_blender  # noqa: E402
-from gaip_blender.fk import forward_kinematics  # noqa: E402
+from gaip_mocap.gaip_blender.blender_space import smpl_to_blender  # noqa: E402
+from gaip_mocap.gaip_blender.fk import forward_kinematics  # noqa: E402
 
 
 def main(model, take):
     ext = load_extension_package()
     ext.register()
-    baking = sys.modules[ext.__name__ + ".operators.baking"]
+    baking = sys.modules[ext.__name__ + ".blender.baking"]
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     scene = bpy.context.scene
     engine = baking.get_engine(model)
@@ -35,7 +35,7 @@ def main(model, take):
     obj = bpy.data.objects[res.armature]
     solved = baking.solve_take(take, engine, "offline")
     _, pos = forward_kinematics(solved.pose.astype(np.float64))
-    amap = ext.operators.armature.ArmatureMap(obj)
+    amap = ext.blender.armature.ArmatureMap(obj)
     worst = 0.0
     for t in range(0, res.frames, max(1, res.frames // 10)):
         scene.frame_set(baking.FRAME_START + t)

@@ -9,14 +9,14 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
-from gaip_blender import blender_space  # noqa: E402
-from gaip_blender.fk import forward_kinematics  # noqa: E402
-from gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
-from gaip_blender.skeleton import PARENTS, rest_joints, scheme_names  # noqa: E402
+from gaip_mocap.gaip_blender import blender_space  # noqa: E402
+from gaip_mocap.gaip_blender.fk import forward_kinematics  # noqa: E402
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
+from gaip_mocap.gaip_blender.skeleton import PARENTS, rest_joints, scheme_names  # noqa: E402
 from blender_support import world_heads  # noqa: E402
 
 ext = load_extension_package()
-armature = ext.operators.armature
+armature = ext.blender.armature
 N_POSES = 50
 TOL = 1e-5  # metres
 

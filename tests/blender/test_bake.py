@@ -1,4 +1,4 @@
-"""Baking IMU takes to Actions (operators/baking.py, the import and batch operators), with the tiny
+"""Baking IMU takes to Actions (blender/baking.py, the import and batch operators), with the tiny
 ONNX model of tests/onnx_fixture.py: poses Blender evaluates equal the engine's output mapped through
 the armature conversion, joint positions equal numpy FK, re-baking replaces, failures change nothing."""
 import numpy as np
@@ -8,10 +8,10 @@ bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
 from onnx_fixture import tiny_model, write_random_take  # noqa: E402,F401
-from gaip_blender import blender_space  # noqa: E402
-from gaip_blender.fk import forward_kinematics  # noqa: E402
-from gaip_blender.rotations import quat_conjugate, quat_multiply  # noqa: E402
-from gaip_blender.skeleton import scheme_names  # noqa: E402
+from gaip_mocap.gaip_blender import blender_space  # noqa: E402
+from gaip_mocap.gaip_blender.fk import forward_kinematics  # noqa: E402
+from gaip_mocap.gaip_blender.rotations import quat_conjugate, quat_multiply  # noqa: E402
+from gaip_mocap.gaip_blender.skeleton import scheme_names  # noqa: E402
 from blender_support import draw_recorded, world_heads  # noqa: E402
 
 ext = load_extension_package()
@@ -35,7 +35,7 @@ def model(extension, tiny_model):
 
 
 def engine_for(model):
-    return ext.operators.baking.get_engine(model)
+    return ext.blender.baking.get_engine(model)
 
 
 def expected_solution(model, path, mode):
@@ -59,7 +59,7 @@ def bake(path, model, mode='OFFLINE', target='__NEW__'):
 
 
 def check_against_engine(obj, sol, frames):
-    amap = ext.operators.armature.ArmatureMap(obj)
+    amap = ext.blender.armature.ArmatureMap(obj)
     want_quats, _ = amap.convert(sol.pose.astype(np.float64))
     _, want_pos = forward_kinematics(sol.pose.astype(np.float64))
     worst_angle = worst_pos = 0.0
@@ -108,13 +108,13 @@ def test_a_bad_file_changes_nothing(empty_scene, takes, model, tmp_path):
     assert bake(walk, model) == {'FINISHED'}
     obj = bpy.context.view_layer.objects.active
     action = obj.animation_data.action
-    before = ext.operators.keyframing.action_bone_quats(action, ["L_Knee", "Head"], [1, 50, 150], obj)
+    before = ext.blender.keyframing.action_bone_quats(action, ["L_Knee", "Head"], [1, 50, 150], obj)
     fake = tmp_path / "walk.gtake"  # same take name, unreadable
     fake.write_bytes(b"\x00" * 300)
     with pytest.raises(RuntimeError, match="bad magic"):  # an ERROR report raises when called from Python
         bake(fake, model, target=obj.name)
     assert [a.name for a in bpy.data.actions] == ["walk"] and obj.animation_data.action == action
-    after = ext.operators.keyframing.action_bone_quats(action, ["L_Knee", "Head"], [1, 50, 150], obj)
+    after = ext.blender.keyframing.action_bone_quats(action, ["L_Knee", "Head"], [1, 50, 150], obj)
     assert all(np.array_equal(before[n], after[n]) for n in before)
 
 
@@ -123,8 +123,8 @@ def test_a_failure_while_keying_leaves_the_old_action(empty_scene, takes, model,
     assert bake(walk, model) == {'FINISHED'}
     obj = bpy.context.view_layer.objects.active
     action = obj.animation_data.action
-    before = ext.operators.keyframing.action_bone_quats(action, ["R_Elbow"], [1, 99], obj)
-    kf = ext.operators.keyframing
+    before = ext.blender.keyframing.action_bone_quats(action, ["R_Elbow"], [1, 99], obj)
+    kf = ext.blender.keyframing
     real, calls = kf._CurveWriter.curve, []
 
     def failing(self, *args):
@@ -139,7 +139,7 @@ def test_a_failure_while_keying_leaves_the_old_action(empty_scene, takes, model,
     assert len(calls) == 40  # it did fail half-way through the curves
     assert [a.name for a in bpy.data.actions] == ["walk"] and obj.animation_data.action == action
     assert action["gaip_mode"] == "offline"
-    after = ext.operators.keyframing.action_bone_quats(action, ["R_Elbow"], [1, 99], obj)
+    after = ext.blender.keyframing.action_bone_quats(action, ["R_Elbow"], [1, 99], obj)
     assert np.array_equal(before["R_Elbow"], after["R_Elbow"])
 
 

@@ -8,13 +8,13 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
-from gaip_blender.motion import load_smpl_motion  # noqa: E402
+from gaip_mocap.mocap_data.motion import load_smpl_motion  # noqa: E402
 import importlib  # noqa: E402
 from blender_support import import_back, world_heads  # noqa: E402
 
 ext = load_extension_package()
-armature = ext.operators.armature
-export = importlib.import_module(ext.__name__ + ".operators.export_take")
+armature = ext.blender.armature
+export = importlib.import_module(ext.__name__ + ".blender.export_take")
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "mocap" / "cmu-daz_salsa_01_short.bvh"
 
 
@@ -24,7 +24,7 @@ FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "mocap" / "cmu-daz_
 def take(extension, empty_scene):
     m = load_smpl_motion(FIXTURE)
     obj = armature.build_smpl_armature(empty_scene.collection, "Take", "smpl")
-    ext.operators.mannequin.build_mannequin(obj)
+    ext.blender.mannequin_mesh.build_mannequin(obj)
     action = armature.write_smpl_action(obj, "salsa", m.local_rots[:20], m.trans[:20], frame_start=1)
     other = armature.write_smpl_action(obj, "other", m.local_rots[20:25], m.trans[20:25], replace=False)
     return obj, action, other

@@ -7,7 +7,7 @@ bpy = pytest.importorskip("bpy")
 from conftest import load_extension_package  # noqa: E402
 
 ext = load_extension_package()
-kf = ext.operators.keyframing
+kf = ext.blender.keyframing
 InputError = ext.gaip_blender.errors.InputError
 pytestmark = pytest.mark.blender
 
@@ -19,7 +19,7 @@ def unit_quats(rng, t):
 
 @pytest.fixture
 def arm(extension, empty_scene):
-    return ext.operators.armature.build_smpl_armature(empty_scene.collection, "Arm", "smpl")
+    return ext.blender.armature.build_smpl_armature(empty_scene.collection, "Arm", "smpl")
 
 
 def test_keys_read_back_exactly_and_bones_switch_to_quaternions(arm):
@@ -46,7 +46,7 @@ def test_rewriting_replaces_instead_of_duplicating(arm, empty_scene):
     frames = np.arange(10, dtype=float)
     first = kf.write_pose_action(arm, "Take", {"Head": unit_quats(rng, 10)}, frames)
     first.use_fake_user = True
-    other = ext.operators.armature.build_smpl_armature(empty_scene.collection, "Other", "smpl")
+    other = ext.blender.armature.build_smpl_armature(empty_scene.collection, "Other", "smpl")
     other.animation_data_create().action = first  # a second user of the old action
     new_q = unit_quats(rng, 10)
     second = kf.write_pose_action(arm, "Take", {"Head": new_q}, frames)

@@ -11,17 +11,17 @@ bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
 from onnx_fixture import tiny_model  # noqa: E402,F401
-from gaip_blender import blender_space  # noqa: E402
-from gaip_blender.devices.simulator import Simulator  # noqa: E402
-from gaip_blender.fk import forward_kinematics  # noqa: E402
-from gaip_blender.importers import load_imu_file  # noqa: E402
-from gaip_blender.rotations import quat_conjugate, quat_multiply  # noqa: E402
+from gaip_mocap.gaip_blender import blender_space  # noqa: E402
+from gaip_mocap.gaip_blender.devices.simulator import Simulator  # noqa: E402
+from gaip_mocap.gaip_blender.fk import forward_kinematics  # noqa: E402
+from gaip_mocap.gaip_blender.importers import load_imu_file  # noqa: E402
+from gaip_mocap.gaip_blender.rotations import quat_conjugate, quat_multiply  # noqa: E402
 from blender_support import world_heads  # noqa: E402
 
 ext = load_extension_package()
 pytestmark = pytest.mark.blender
-live_tick = ext.operators.live_tick
-live_runtime = ext.operators.live_runtime
+live_tick = ext.blender.live_tick
+live_runtime = ext.blender.live_runtime
 EXAMPLE = "examples/cmu94_indian_dance.gtake"
 
 
@@ -68,7 +68,7 @@ def draw_panels(context):
 
 
 def keyed_quats(obj, action, amap, frames):
-    got = ext.operators.keyframing.action_bone_quats(action, amap.names, [1 + f for f in frames], obj)
+    got = ext.blender.keyframing.action_bone_quats(action, amap.names, [1 + f for f in frames], obj)
     return np.stack([got[n] for n in amap.names], axis=1)      # (F,24,4)
 
 
@@ -87,7 +87,7 @@ def sim():
 
 @pytest.fixture
 def live_scene(extension, empty_scene, tiny_model, tmp_path):
-    obj = ext.operators.armature.build_smpl_armature(empty_scene.collection, "Performer")
+    obj = ext.blender.armature.build_smpl_armature(empty_scene.collection, "Performer")
     s = empty_scene.gaip_live
     s.protocol = 'GAIP'
     s.model_path = str(tiny_model[0])
@@ -153,7 +153,7 @@ def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, ti
     assert (scene.frame_start, scene.frame_end) == (1, item.frames)
 
     # the online keys are the live poses: the engine's online protocol over the recorded frames
-    engine = ext.operators.baking.get_engine(str(tiny_model[0]))
+    engine = ext.blender.baking.get_engine(str(tiny_model[0]))
     solve = ext.gaip_blender.take_solve.solve_take
     online, offline = solve(path, engine, "online").pose, solve(path, engine, "offline").pose
     core = list(range(20, item.frames - 5, 13))   # live had context before/after the take
@@ -219,7 +219,7 @@ def test_ports_are_checked_before_connecting(live_scene):
     with pytest.raises(RuntimeError, match="WitMotion needs 6 ports"):
         bpy.ops.gaip.live_connect()
     s.protocol = 'HIPNUC'
-    with pytest.raises(RuntimeError, match="a HiPNUC hub needs one port, got 2"):
+    with pytest.raises(RuntimeError, match="HiPNUC HI221 hub needs one port, got 2"):
         bpy.ops.gaip.live_connect()
     assert live_runtime.get().session is None
 

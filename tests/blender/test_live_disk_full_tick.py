@@ -15,7 +15,7 @@ from test_live_capture import draw_panels, live_scene, sim, tick_until  # noqa: 
 
 ext = load_extension_package()
 pytestmark = pytest.mark.blender
-live_runtime = ext.operators.live_runtime
+live_runtime = ext.blender.live_runtime
 
 
 class FailingOs(types.SimpleNamespace):

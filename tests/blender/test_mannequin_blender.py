@@ -9,13 +9,13 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
-from gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
-from gaip_blender.skeleton import children  # noqa: E402
-from gaip_blender import mannequin as core  # noqa: E402
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
+from gaip_mocap.gaip_blender.skeleton import children  # noqa: E402
+from gaip_mocap.gaip_blender import mannequin as core  # noqa: E402
 
 ext = load_extension_package()
-armature = ext.operators.armature
-build_mannequin = ext.operators.mannequin.build_mannequin
+armature = ext.blender.armature
+build_mannequin = ext.blender.mannequin_mesh.build_mannequin
 
 
 def point_segment_distance(p, a, b):

@@ -64,16 +64,19 @@ def test_preferences_hold_model_protocol_port_fps_and_take_folder(extension):
     for name in ("model_file", "protocol", "port", "fps", "take_folder"):
         assert name in rna, name
     assert rna["model_file"].subtype == 'FILE_PATH' and rna["take_folder"].subtype == 'DIR_PATH'
-    assert {i.identifier for i in rna["protocol"].enum_items} == {"gaip", "witmotion", "hipnuc"}
-    from gaip_blender.devices.reader import DECODERS
-    assert {i.identifier for i in rna["protocol"].enum_items} == set(DECODERS)
+    from gaip_mocap.gaip_blender.devices.reader import DECODERS
+    # one registry: the preferences, the live panel and the decoders know the same protocols, same keys
+    assert {i.identifier.lower() for i in rna["protocol"].enum_items} == set(DECODERS)
+    live_rna = extension.operators.live.GAIP_PG_live.bl_rna.properties["protocol"]
+    assert [i.identifier for i in rna["protocol"].enum_items] == [i.identifier for i in live_rna.enum_items]
     # enabled as an add-on, the preferences are found and keep values
     addons = bpy.context.preferences.addons
     entry = addons.get(extension.__name__) or addons.new()
     entry.module = extension.__name__
-    prefs = ext_prefs.get_preferences()
+    get_preferences = extension.blender.preferences.get_preferences
+    prefs = get_preferences()
     assert prefs is not None and prefs.fps == 60
     prefs.port = "socket://localhost:7000"
-    assert ext_prefs.get_preferences().port == "socket://localhost:7000"
+    assert get_preferences().port == "socket://localhost:7000"
     addons.remove(entry)
-    assert ext_prefs.get_preferences() is None
+    assert get_preferences() is None

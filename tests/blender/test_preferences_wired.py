@@ -12,7 +12,7 @@ from test_live_capture import live_scene, sim, tick_until  # noqa: E402,F401
 
 ext = load_extension_package()
 pytestmark = pytest.mark.blender
-live_runtime = ext.operators.live_runtime
+live_runtime = ext.blender.live_runtime
 EXAMPLE = "examples/cmu94_indian_dance.gtake"
 
 
@@ -22,11 +22,11 @@ def prefs(extension):
     addons = bpy.context.preferences.addons
     entry = addons.get(extension.__name__) or addons.new()
     entry.module = extension.__name__
-    p = extension.ui.preferences.get_preferences()
+    p = extension.blender.preferences.get_preferences()
     assert p is not None
     yield p
     addons.remove(entry)
-    assert extension.ui.preferences.get_preferences() is None
+    assert extension.blender.preferences.get_preferences() is None
 
 
 def test_preferences_model_file_is_the_one_the_bake_loads(prefs, empty_scene, tmp_path, tiny_model):
@@ -39,7 +39,7 @@ def test_preferences_model_file_is_the_one_the_bake_loads(prefs, empty_scene, tm
     assert bpy.ops.gaip.import_imu_take(filepath=EXAMPLE, mode='ONLINE', target='__NEW__',
                                         model_path=str(tiny_model[0])) == {'FINISHED'}
     prefs.model_file = ""
-    assert ext.operators.baking.preferred_model("") is None                  # the shipped model
+    assert ext.blender.baking.preferred_model("") is None                  # the shipped model
 
 
 def test_preferences_port_protocol_take_folder_and_fps_drive_live_capture(prefs, live_scene, sim, tmp_path):

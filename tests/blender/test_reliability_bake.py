@@ -32,7 +32,7 @@ def digest(path):
 def setup(extension, tiny_model, empty_scene, tmp_path):
     """Three takes baked once (offline) onto one armature; an NLA strip on a second armature uses one
     of the Actions, as an animator's scene would."""
-    baking = ext.operators.baking
+    baking = ext.blender.baking
     engine = baking.get_engine(str(tiny_model[0]))
     takes = [write_random_take(tmp_path / f"{name}.gtake", 45 + 5 * k, k) for k, name in enumerate(["walk", "jump", "spin"])]
     results, obj = baking.bake_files(empty_scene, takes, engine, "offline")
@@ -46,7 +46,7 @@ def setup(extension, tiny_model, empty_scene, tmp_path):
 
 def snapshot(obj):
     """{action name: (keys of BONES at FRAMES, users, gaip_mode)} of every Action, plus take digests."""
-    kf = ext.operators.keyframing
+    kf = ext.blender.keyframing
     out = {}
     for a in bpy.data.actions:
         slot_obj = obj if obj.animation_data and obj.animation_data.action == a else None
@@ -105,7 +105,7 @@ def test_batch_with_failing_files_keeps_their_last_good_actions(setup, monkeypat
 
 def test_failure_half_way_through_the_keys_keeps_the_old_action(setup, monkeypatch):
     s = setup
-    kf = ext.operators.keyframing
+    kf = ext.blender.keyframing
     before = snapshot(s.obj)
     real, calls = kf._CurveWriter.curve, []
 
@@ -125,7 +125,7 @@ def test_failure_half_way_through_the_keys_keeps_the_old_action(setup, monkeypat
 def test_cancel_while_writing_keys_keeps_the_old_action_and_leaves_nothing(setup, monkeypatch):
     """A KeyboardInterrupt is not an Exception: the writer must still clean up its fresh Action."""
     s = setup
-    kf = ext.operators.keyframing
+    kf = ext.blender.keyframing
     before = snapshot(s.obj)
     n_actions = len(bpy.data.actions)
     real, calls = kf._CurveWriter.curve, []
@@ -161,7 +161,7 @@ def test_cancel_between_files_keeps_the_rest(setup):
 
 def test_invalid_keys_change_nothing(setup):
     s = setup
-    kf = ext.operators.keyframing
+    kf = ext.blender.keyframing
     before = snapshot(s.obj)
     q = np.tile([1.0, 0, 0, 0], (10, 1))
     q[4] = np.nan
@@ -190,8 +190,8 @@ class _BpyWithFailingSave:
 
 def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_path, capsys):
     """The command writes the .blend atomically: a failed save or a cancel leaves the old file as it was."""
-    from gaip_blender.commands import bake as bake_cmd
-    from gaip_blender.commands import blender_layer
+    from gaip_mocap.devtools.commands import bake as bake_cmd
+    from gaip_mocap.devtools import bpy_process as blender_layer
 
     s = setup
     out = tmp_path / "takes.blend"
@@ -199,7 +199,7 @@ def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_pa
     good = digest(out)
     args = types.SimpleNamespace(inputs=[s.takes[0]], out=out, mode="online", armature="SMPL", bvh_dir=None,
                                  model=None, scheme="smpl", threads=1)
-    cli_baking = blender_layer.load_extension().operators.baking
+    cli_baking = blender_layer.load_extension().blender.baking
     monkeypatch.setattr(cli_baking, "get_engine", lambda *a, **k: s.engine)
     monkeypatch.setattr(blender_layer, "import_bpy", lambda: _BpyWithFailingSave(bpy))
     assert bake_cmd.run(args) == 1

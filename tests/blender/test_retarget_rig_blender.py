@@ -17,14 +17,14 @@ bpy = pytest.importorskip("bpy")
 
 from blender_support import draw_recorded  # noqa: E402
 from conftest import load_extension_package  # noqa: E402
-from gaip_blender import retarget_rig as rr  # noqa: E402
-from gaip_blender.motion import load_smpl_motion  # noqa: E402
-from gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
-from gaip_blender.skeleton import JOINT_NAMES, PARENTS, rest_joints  # noqa: E402
+from gaip_mocap.gaip_blender import retarget_rig as rr  # noqa: E402
+from gaip_mocap.mocap_data.motion import load_smpl_motion  # noqa: E402
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
+from gaip_mocap.gaip_blender.skeleton import JOINT_NAMES, PARENTS, rest_joints  # noqa: E402
 
 ext = load_extension_package()
-retarget = ext.operators.retarget_rig
-armature = ext.operators.armature
+retarget = ext.blender.retarget_apply
+armature = ext.blender.armature
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "mocap" / "cmu-daz_salsa_01_short.bvh"
 TOL_DEG = 5.0
 SMPL_TO_Z_UP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
@@ -108,7 +108,7 @@ def segment_errors(obj, bone_map, plan, local, frame_start=1):
     joints = [j for j in rr.LIMB_SEGMENTS if j in mapped and rr.smpl_segment_child(j, mapped) is not None]
     kids = [rr.smpl_segment_child(j, mapped) for j in joints]
     # the target segment spans the SMPL joints between j and its mapped child: compare like with like
-    from gaip_blender.fk import forward_kinematics
+    from gaip_mocap.gaip_blender.fk import forward_kinematics
     _, pos = forward_kinematics(local)
     want = pos[:, kids] - pos[:, joints]
     want = want / np.linalg.norm(want, axis=-1, keepdims=True) @ plan.frame.T
@@ -152,7 +152,7 @@ def test_mixamo_rig_t_and_a_pose(extension, empty_scene, arm_down):
     assert info["method"] == "analytic"
     assert_within(errs)
     # the hips follow SMPL's pelvis, scaled to the rig's legs, in world space
-    from gaip_blender.fk import forward_kinematics
+    from gaip_mocap.gaip_blender.fk import forward_kinematics
     _, pos = forward_kinematics(local, trans)
     bpy.context.scene.frame_set(3)
     ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
@@ -205,7 +205,7 @@ def test_operator_takes_the_motion_of_an_smpl_armature(extension, empty_scene):
     src = armature.build_smpl_armature(empty_scene.collection, "SMPL", "smpl")
     armature.write_smpl_action(src, "Src", local, trans, frame_start=1)
     back_local, back_trans = retarget.smpl_motion_from_armature(src, 1, len(local))
-    from gaip_blender.rotations import geodesic_angle
+    from gaip_mocap.gaip_blender.rotations import geodesic_angle
     assert np.degrees(geodesic_angle(back_local, local)).max() < 0.05
     assert np.abs(back_trans - trans).max() < 1e-4
     tgt = build_rig(empty_scene.collection, ["mixamorig:" + n for n in rr.MIXAMO], 45.0,

@@ -12,11 +12,12 @@ bpy = pytest.importorskip("bpy")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
 from smpl_synthetic import synthetic_smpl_arrays, write_npz, write_pkl  # noqa: E402
 from conftest import load_extension_package  # noqa: E402
-from gaip_blender.blender_space import smpl_to_blender  # noqa: E402
-from gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
-from gaip_blender.skeleton import rest_joints  # noqa: E402
-from gaip_blender.smpl_body import load_smpl_body, smpl_model  # noqa: E402
-from gaip_blender.smpl_mesh import skin  # noqa: E402
+from gaip_mocap.gaip_blender.blender_space import smpl_to_blender  # noqa: E402
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix  # noqa: E402
+from gaip_mocap.gaip_blender.skeleton import rest_joints  # noqa: E402
+from gaip_mocap.gaip_blender.smpl_body import load_smpl_body  # noqa: E402
+from gaip_mocap.mocap_data.smpl_mesh import smpl_model  # noqa: E402
+from gaip_mocap.mocap_data.smpl_mesh import skin  # noqa: E402
 
 ext = load_extension_package()
 BETAS = np.array([2.0, -1.5, 1.0, 0.5, -2.0, 1.5, 0.0, -1.0, 2.5, 1.0])
@@ -40,10 +41,10 @@ def model_file(tmp_path):
 @pytest.mark.blender
 @pytest.mark.parametrize("scheme", ["smpl", "smplx"])
 def test_posed_body_is_linear_blend_skinning(extension, empty_scene, model_file, scheme):
-    arm, body = ext.operators.smpl_body.build_smpl_body(empty_scene.collection, model_file, BETAS,
+    arm, body = ext.blender.smpl_body_mesh.build_smpl_body(empty_scene.collection, model_file, BETAS,
                                                         scheme=scheme, location=(0.3, -0.2, 0.1))
     model = smpl_model(load_smpl_body(model_file), BETAS, pose_blend_shapes=False)
-    names = ext.operators.armature.ArmatureMap(arm).names
+    names = ext.blender.armature.ArmatureMap(arm).names
     heads = np.array([np.array(arm.data.bones[n].head_local) for n in names])
     assert np.abs(heads - smpl_to_blender(model.joints)).max() < 1e-6  # bones at the shaped joints
     assert np.abs(model.joints - rest_joints()).max() > 0.01  # the shape moved them off the neutral body
@@ -58,7 +59,7 @@ def test_posed_body_is_linear_blend_skinning(extension, empty_scene, model_file,
     for k in range(3):
         local = axis_angle_to_matrix(rng.normal(scale=0.6, size=(24, 3)))
         trans = rng.normal(scale=0.2, size=3) if k else None
-        ext.operators.armature.apply_smpl_pose(arm, local, trans)
+        ext.blender.armature.apply_smpl_pose(arm, local, trans)
         want, _ = skin(model, local[None])
         want = smpl_to_blender(want[0] + (0 if trans is None else trans)) + loc
         got = evaluated_vertices(body)
@@ -86,10 +87,10 @@ def test_operator_adds_the_body_and_refuses_bad_files(extension, empty_scene, tm
 
 @pytest.mark.blender
 def test_baking_drives_the_body_like_any_smpl_armature(extension, empty_scene, model_file):
-    arm, body = ext.operators.smpl_body.build_smpl_body(empty_scene.collection, model_file, BETAS)
+    arm, body = ext.blender.smpl_body_mesh.build_smpl_body(empty_scene.collection, model_file, BETAS)
     rng = np.random.default_rng(5)
     local = axis_angle_to_matrix(rng.normal(scale=0.5, size=(4, 24, 3)))
-    ext.operators.armature.write_smpl_action(arm, "take", local)
+    ext.blender.armature.write_smpl_action(arm, "take", local)
     model = smpl_model(load_smpl_body(model_file), BETAS, pose_blend_shapes=False)
     want, _ = skin(model, local)
     for f in range(4):

@@ -9,11 +9,11 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from conftest import load_extension_package  # noqa: E402
-from gaip_blender.motion import load_smpl_motion  # noqa: E402
+from gaip_mocap.mocap_data.motion import load_smpl_motion  # noqa: E402
 from blender_support import import_back, world_heads  # noqa: E402
 
 ext = load_extension_package()
-armature = ext.operators.armature
+armature = ext.blender.armature
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "mocap" / "cmu-daz_salsa_01_short.bvh"
 
 
@@ -23,7 +23,7 @@ FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "mocap" / "cmu-daz_
 def listed_take(extension, empty_scene, tmp_path):
     m = load_smpl_motion(FIXTURE)
     obj = armature.build_smpl_armature(empty_scene.collection, "Performer", "smpl")
-    ext.operators.mannequin.build_mannequin(obj)
+    ext.blender.mannequin_mesh.build_mannequin(obj)
     action = armature.write_smpl_action(obj, "salsa_001", m.local_rots[:15], m.trans[:15])
     other = bpy.data.objects.new("Other", bpy.data.armatures.new("Other"))  # not the take's armature
     empty_scene.collection.objects.link(other)

@@ -1,5 +1,5 @@
 """Shared bits of the fixed-seed fuzz tests (tests/core/test_fuzz_*.py): the mutation-op strategy and
-one assertion. Inputs and targets come from gaip_blender/commands/fuzz_targets.py, the same ones the
+one assertion. Inputs and targets come from devtools/fuzz_targets.py, the same ones the
 long run (`python -m gaip_blender fuzz`) uses."""
 import tempfile
 from pathlib import Path
@@ -7,7 +7,7 @@ from pathlib import Path
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 
-from gaip_blender.commands.fuzz_targets import N_OPS, TARGETS, mutated
+from gaip_mocap.devtools.fuzz_targets import N_OPS, TARGETS, mutated
 
 WORKDIR = Path(tempfile.mkdtemp(prefix="gaip-fuzz-test-"))
 

@@ -6,7 +6,7 @@ import pickle
 
 import numpy as np
 
-from gaip_blender.skeleton import PARENTS, rest_joints
+from gaip_mocap.gaip_blender.skeleton import PARENTS, rest_joints
 
 
 def synthetic_smpl_arrays(seed=0, extra_per_joint=12, num_betas=10):

@@ -3,10 +3,10 @@ evaluation (M_j = M_parent @ inv(Rest_parent) @ Rest_j @ Basis_j) must reproduce
 import numpy as np
 import pytest
 
-from gaip_blender import blender_space as bs
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.rotations import axis_angle_to_matrix, quat_to_matrix
-from gaip_blender.skeleton import PARENTS, rest_joints
+from gaip_mocap.gaip_blender import blender_space as bs
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, quat_to_matrix
+from gaip_mocap.gaip_blender.skeleton import PARENTS, rest_joints
 
 
 def random_pose(rng, t):

@@ -1,16 +1,16 @@
-"""Calibration (FACTS §5) of simulator streams: the simulator hides random mounting rotations and a
+"""Calibration (docs/references.md#calibration) of simulator streams: the simulator hides random mounting rotations and a
 z-up IMU world frame with a random heading; calibration must recover both within 2 degrees."""
 import json
 
 import numpy as np
 import pytest
 
-from gaip_blender import calibration as cal
-from gaip_blender.devices import gaip_line, witmotion
-from gaip_blender.devices.simulator import Simulator
-from gaip_blender.errors import InputError
-from gaip_blender.rotations import axis_angle_to_matrix, geodesic_angle, quat_to_matrix
-from gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender import calibration as cal
+from gaip_mocap.gaip_blender.devices import gaip_line, witmotion
+from gaip_mocap.gaip_blender.devices.simulator import Simulator
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, geodesic_angle, quat_to_matrix
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 
 
 def smooth_motion(T=180, seed=0):
@@ -124,7 +124,7 @@ def test_dict_round_trip_and_take_header_forms():
         assert np.allclose(x, y)
     assert c2.sensor_labels == IMU_NAMES and "R_GI_per_sensor" not in d
     # the take format's minimal identity calibration reads too
-    from gaip_blender.takefile import identity_calibration
+    from gaip_mocap.gaip_blender.takefile import identity_calibration
     ident = cal.Calibration.from_dict(json.loads(json.dumps(identity_calibration(6))), sensor_labels=IMU_NAMES)
     o, _ = ident.apply(q, a)
     assert np.allclose(o, quat_to_matrix(q))

@@ -8,8 +8,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from models import compare  # noqa: E402
-from models.data import synthetic_clips, write_synthetic_cache  # noqa: E402
+from gaip_mocap.models import compare  # noqa: E402
+from gaip_mocap.models.data import synthetic_clips, write_synthetic_cache  # noqa: E402
 
 BUDGET_MIN = 0.05   # 3 s of training per variant
 CELL = re.compile(r"^\**(\d+\.\d\d) \(± (\d+\.\d\d)\)\**$")

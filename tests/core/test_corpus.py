@@ -6,12 +6,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gaip_blender import rotations as R
-from gaip_blender.corpus import (VAL_SUBJECTS, build_corpus, clip_arrays, load_clips, mirror_clip,
+from gaip_mocap.gaip_blender import rotations as R
+from gaip_mocap.mocap_data.corpus import (VAL_SUBJECTS, build_corpus, clip_arrays, load_clips, mirror_clip,
                                  read_manifest)
-from gaip_blender.errors import InputError
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.skeleton import IMU_JOINTS, MIRROR_PERM, REST_OFFSETS
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.gaip_blender.skeleton import IMU_JOINTS, MIRROR_PERM, REST_OFFSETS
 
 FILES = ["cmu-cc/001/001_01.bvh", "cmu-cc/002/002_03.bvh", "cmu-cc/002/002_04.bvh",
          "cmu-daz/indian/04.bvh", "cmu-daz/salsa/01.bvh", "cmu-daz/standard.bvh",
@@ -202,7 +202,7 @@ def test_load_clips_splits_and_mirror(tree, tmp_path):
 
 
 def test_trim_edges_drops_tpose_start_and_end_jump():
-    from gaip_blender.corpus import trim_edges
+    from gaip_mocap.mocap_data.corpus import trim_edges
     m = analytic_motion(200, 2)
     assert trim_edges(m.local_rots, m.trans) == (0, 200)
     local, trans = m.local_rots.copy(), m.trans.copy()
@@ -230,7 +230,7 @@ def test_build_trims_and_reports_quality(tree, tmp_path):
 
 
 def test_trim_edges_on_a_short_clip_cuts_the_near_end():
-    from gaip_blender.corpus import trim_edges
+    from gaip_mocap.mocap_data.corpus import trim_edges
     m = analytic_motion(40, 3)
     local = m.local_rots.copy()
     local[-3:, 18] = R.axis_rotation("X", np.pi / 2)  # jump two frames before the end
@@ -245,7 +245,7 @@ FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
 
 @pytest.mark.skipif(not FIXTURES.is_dir(), reason="mocap fixtures not present")
 def test_cli_build_on_real_fixture_clips(tmp_path, capsys):
-    from gaip_blender.__main__ import main
+    from gaip_mocap.devtools.cli import main
     out = tmp_path / "cache"
     assert main(["corpus", "build", "--root", str(FIXTURES), "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -263,7 +263,7 @@ def test_cli_build_on_real_fixture_clips(tmp_path, capsys):
 
 
 def test_a_flip_a_second_into_a_short_clip_is_not_an_edge():
-    from gaip_blender.corpus import trim_edges
+    from gaip_mocap.mocap_data.corpus import trim_edges
     m = analytic_motion(106, 4)
     local = m.local_rots.copy()
     local[47:53, 1] = local[47:53, 1] @ R.axis_rotation("Y", np.pi)  # a twist flip mid-squat

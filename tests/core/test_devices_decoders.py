@@ -1,10 +1,12 @@
 """Protocol decoders: exact round trips, resynchronisation after garbage, bad-checksum counts."""
+import struct
+
 import numpy as np
 import pytest
 
-from gaip_blender.devices import gaip_line, witmotion
-from gaip_blender.devices.sample import specific_force
-from gaip_blender.rotations import axis_angle_to_quat, geodesic_angle, quat_to_matrix
+from gaip_mocap.gaip_blender.devices import gaip_line, witmotion
+from gaip_mocap.gaip_blender.devices.sample import specific_force
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_quat, geodesic_angle, quat_to_matrix
 
 
 def _random_samples(rng, n):
@@ -157,3 +159,44 @@ def test_gaip_line_checksum_hello_status_and_timestamp_wrap():
     assert out[1].t_device - out[0].t_device == pytest.approx(0x200 * 1e-6)
     assert np.allclose(out[0].acc, 0.0, atol=1e-3)   # gravity along the world up axis is removed
     assert dec.stats.malformed == 0 and dec.stats.unknown == 0
+
+
+def _register_reply(regs):
+    """WitMotion's answer to a register read: 0x55 0x5F, four registers u16 LE, sum checksum."""
+    body = bytes([0x55, 0x5F]) + struct.pack("<4H", *regs)
+    return body + bytes([sum(body) & 0xFF])
+
+
+def test_witmotion_register_read_reply_is_a_valid_frame_anywhere_in_the_stream():
+    rng = np.random.default_rng(8)
+    quats, acc = _random_samples(rng, 10)
+    cycles = [witmotion.encode_sample(q, specific_force(q, a)) for q, a in zip(quats, acc)]
+    reply = _register_reply([0x0006, 0x0000, 0xFFFF, 0x1255])
+    data = b"".join(cycles[:5]) + reply + cycles[5][:11] + reply + cycles[5][11:] + b"".join(cycles[6:])
+    dec = witmotion.WitMotionDecoder()
+    out = _decode(dec, rng, data)
+    assert len(out) == 10 and dec.stats.incomplete == 0
+    assert dec.stats.garbage_bytes == dec.stats.bad_checksum == dec.stats.unknown == 0
+    assert dec.stats.frames == 4 * 10 + 2
+    assert dec.register_reply == (0x0006, 0x0000, 0xFFFF, 0x1255)
+    for s, q, a in zip(out, quats, acc):
+        assert np.degrees(geodesic_angle(quat_to_matrix(s.quat), quat_to_matrix(q))) < 0.05
+        assert np.linalg.norm(s.acc - a) < 0.05
+
+
+@pytest.mark.parametrize("angles", [True, False])
+def test_witmotion_never_pairs_a_quaternion_with_the_previous_cycles_acceleration(angles):
+    rng = np.random.default_rng(9)
+    n, lost = 40, {10, 25}          # cycle k loses its 0x59 and cycle k + 1 its 0x51
+    quats, acc = _random_samples(rng, n)
+    data = b""
+    for k, (q, a) in enumerate(zip(quats, acc)):
+        c = witmotion.encode_sample(q, specific_force(q, a), angles=angles)
+        data += c[11 if k - 1 in lost else 0:-11 if k in lost else None]
+    dec = witmotion.WitMotionDecoder()
+    out = _decode(dec, rng, data)
+    good = [k for k in range(n) if k not in lost and k - 1 not in lost]
+    assert len(out) == len(good) and dec.stats.incomplete == len(lost)
+    for s, k in zip(out, good):
+        assert np.degrees(geodesic_angle(quat_to_matrix(s.quat), quat_to_matrix(quats[k]))) < 0.05
+        assert np.linalg.norm(s.acc - acc[k]) < 0.05

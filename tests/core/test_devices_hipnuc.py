@@ -1,4 +1,5 @@
-"""HiPNUC HI221 hub decoder: round trips, resynchronisation, CRC counts, any chunking, and a real pty."""
+"""HiPNUC HI221 hub decoder: round trips, resynchronisation, CRC counts, any chunking, and a real pty.
+Bytes built from the vendor's field tables (not from our encoder): test_devices_hipnuc_vendor.py."""
 import json
 import signal
 import struct
@@ -11,18 +12,22 @@ import numpy as np
 import pytest
 import serial
 
-from gaip_blender import calibration as cal
-from gaip_blender.devices import hipnuc
-from gaip_blender.devices.rig import FRESH, PortSpec, Rig
-from gaip_blender.devices.sample import free_acceleration
-from gaip_blender.devices.simulator import Simulator
-from gaip_blender.rotations import axis_angle_to_quat, geodesic_angle, quat_to_matrix
-from gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender import calibration as cal
+from gaip_mocap.gaip_blender.devices import hipnuc
+from gaip_mocap.gaip_blender.devices import hipnuc_records as rec
+from gaip_mocap.gaip_blender.devices.rig import FRESH, PortSpec, Rig
+from gaip_mocap.gaip_blender.devices.sample import free_acceleration
+from gaip_mocap.gaip_blender.devices.simulator import Simulator
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_quat, axis_rotation, geodesic_angle, quat_to_matrix
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 from test_calibration import smooth_motion
 from conftest import default_sigint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-ACC_STEP = hipnuc.ACC_LSB_G * 9.80665          # m/s^2 per LSB
+ACC_STEP = hipnuc.ACC_LSB_G * 9.80665          # m/s^2 per LSB of the legacy 0x75 record
+# int16 in 0.001 g (legacy): half a step per sensor axis at most, rotated into the world;
+# float32 in g (0x91): rounding only
+ACC_TOL = {"legacy": np.sqrt(3) * 0.5 * ACC_STEP + 1e-5, "0x62": 1e-4}
 
 
 def _frames(rng, n_frames, n_nodes=6):
@@ -39,13 +44,12 @@ def _angle_deg(q1, q2):
     return np.degrees(geodesic_angle(quat_to_matrix(q1), quat_to_matrix(q2)))
 
 
-def _assert_frame(samples, q, f):
+def _assert_frame(samples, q, f, layout="0x62"):
     assert [s.sensor for s in samples] == list(range(len(q)))
     for s, qi, fi in zip(samples, q, f):
         assert _angle_deg(s.quat, qi) < 1e-3                     # float32 on the wire
-        # int16 in 0.001 g: half a step per sensor axis at most, rotated into the world
-        assert np.linalg.norm(s.acc - free_acceleration(qi, fi)) <= np.sqrt(3) * 0.5 * ACC_STEP + 1e-5
-        assert np.isnan(s.t_device)
+        assert np.linalg.norm(s.acc - free_acceleration(qi, fi)) <= ACC_TOL[layout]
+        assert np.isnan(s.t_device) == (layout == "legacy")     # legacy records carry no clock
 
 
 def test_crc_is_xmodem_over_header_and_payload():
@@ -57,17 +61,45 @@ def test_crc_is_xmodem_over_header_and_payload():
     assert crc == hipnuc.crc16(frame[:4] + payload)
 
 
-def test_round_trip_through_the_simulators_bytes():
+@pytest.mark.parametrize("layout", hipnuc.LAYOUTS)
+def test_round_trip_through_the_simulators_bytes(layout):
     ori, acc = smooth_motion(T=60)
-    sim = Simulator(ori, acc, protocol="hipnuc", seed=2, calibration_phase=False, keep_log=True)
+    sim = Simulator(ori, acc, protocol="hipnuc", seed=2, calibration_phase=False, keep_log=True,
+                    hipnuc_layout=layout)
     data = b"".join(sim.frame_bytes(k / 60.0)[0] for k in range(60))
     dec = hipnuc.HipnucDecoder()
     out = dec.feed(data, 1.0)
     assert dec.stats.frames == 60 and dec.stats.bad_checksum == 0 and dec.stats.garbage_bytes == 0
+    assert dec.stats.unknown == dec.stats.malformed == dec.stats.incomplete == 0
     assert len(out) == len(sim.log) == 360
     for k in range(60):
         log = sim.log[6 * k:6 * k + 6]
-        _assert_frame(out[6 * k:6 * k + 6], np.stack([e[2] for e in log]), np.stack([e[3] for e in log]))
+        _assert_frame(out[6 * k:6 * k + 6], np.stack([e[2] for e in log]), np.stack([e[3] for e in log]), layout)
+    if layout == "0x62":                    # the nodes' clock in ms, one frame period apart
+        steps = np.diff([s.t_device for s in out[::6]])
+        assert np.all(np.abs(steps - 1 / 60) <= 0.0011)
+
+
+def test_simulator_fills_every_0x91_field_and_a_dropped_legacy_node_leaves_its_slot_zero():
+    ori, acc = smooth_motion(T=10)
+    sim = Simulator(ori, acc, protocol="hipnuc", seed=1, calibration_phase=False, noise_deg=0.0)
+    sim.frame_bytes(0.0)
+    frame = sim.frame_bytes(1 / 60)[0]
+    tag, gwid, n = frame[6:9]
+    assert (tag, n) == (rec.TAG_GW, 6) and len(frame) == 6 + 8 + 6 * 76
+    r = rec.HI91.unpack_from(frame, 6 + 8 + 2 * 76)
+    quat, r_is = sim.measure(1 / 60)[0][2], sim.measure(1 / 60)[2][2]
+    assert r[0] == rec.TAG_HI91 and r[1] == 2
+    assert _angle_deg(np.array(r[18:22]), quat) < 1e-3
+    assert np.linalg.norm(r[9:12]) > 0                                   # gyro from the motion
+    roll, pitch, yaw = np.radians(r[15:18])    # Euler as the vendor's example frame has them
+    r_eul = axis_rotation("Z", yaw) @ axis_rotation("X", pitch) @ axis_rotation("Y", roll)
+    assert np.degrees(geodesic_angle(r_eul, r_is)) < 1e-3
+    legacy = hipnuc.encode_nodes([(0, [1, 0, 0, 0], [0, 0, 9.8]), (2, [1, 0, 0, 0], [0, 0, 9.8])],
+                                 "legacy", slots=6)
+    assert legacy[6:10] == bytes([rec.TAG_EXT, 0, 0, 6]) and legacy[10 + 1 + 16:10 + 1 + 32] == bytes(16)
+    dec = hipnuc.HipnucDecoder()
+    assert [s.sensor for s in dec.feed(legacy, 0.0)] == [0, 2] and dec.stats.incomplete == 0
 
 
 def test_eight_nodes_and_any_node_ids():
@@ -79,6 +111,13 @@ def test_eight_nodes_and_any_node_ids():
     assert [s.sensor for s in out] == ids
     with pytest.raises(ValueError, match="at most 8"):
         hipnuc.encode_nodes([(i, [1, 0, 0, 0], [0, 0, 9.8]) for i in range(9)])
+    # legacy frames are slot-indexed: the slot is the id, in order
+    slots = [7, 3, 6, 0, 1, 2, 5, 4]
+    out = hipnuc.HipnucDecoder().feed(hipnuc.encode_nodes(zip(slots, q, f), "legacy"), 0.0)
+    assert [s.sensor for s in out] == list(range(8))
+    assert all(_angle_deg(s.quat, q[slots.index(s.sensor)]) < 1e-3 for s in out)
+    with pytest.raises(ValueError, match="slot-indexed"):
+        hipnuc.encode_nodes(zip(ids, q, f), "legacy", slots=8)
 
 
 def test_garbage_between_and_inside_frames_resynchronises_and_counts_bad_crcs():
@@ -152,24 +191,28 @@ def test_split_anywhere_gives_the_same_samples_and_counts(seed):
 def test_unknown_tags_short_records_and_bad_values_are_counted_not_fatal():
     q, f = [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 9.80665]
     body = hipnuc.encode_nodes([(0, q, f), (1, q, f)])[6:]
-    quat_only = hipnuc.encode_nodes([(2, q, f)])[6:6 + 2 + hipnuc.QUAT_ITEM.size]
-    nan_quat = bytes([hipnuc.TAG_QUAT, 1]) + hipnuc.QUAT_ITEM.pack(3, float("nan"), 0, 0, 0)
-    acc3 = bytes([hipnuc.TAG_ACC, 1]) + hipnuc.ACC_ITEM.pack(3, 0, 0, 1000)
-    cases = {
-        "unknown tag after known records": (body + b"\x91\x05junk", 2, "unknown"),
-        "unknown tag first": (b"\x91" + body, 0, "unknown"),
-        "count overruns the payload": (body + bytes([hipnuc.TAG_QUAT, 4, 0]), 2, "malformed"),
-        "node with no acceleration": (body + quat_only, 2, "incomplete"),
-        "NaN quaternion": (body + nan_quat + acc3, 2, "malformed"),
-        "empty payload": (b"", 0, None),
+    nan_node = rec.pack_hi91(3, [float("nan"), 0, 0, 0], [0, 0, 1])
+    legacy_quat_only = bytes([rec.TAG_EXT, 0, 0, 3]) + bytes([rec.TAG_RF_QUAT]) + bytes(32) + rec.RF_QUAT.pack(*q)
+    # an overrun record counts malformed, then (as in the vendor's Python reader) parsing goes on one
+    # byte further, where the rest of it is skipped as one run of unknown bytes
+    overrun = {"malformed": 1, "unknown": 1}
+    cases = {       # name: (payload, samples (node ids 0, 1), the counters that say what happened)
+        "unknown tag after known records": (body + b"\x99\x05\x01\x02", 2, {"unknown": 1}),
+        "unknown tag first, skipped as the vendor does": (b"\x99" + body, 2, {"unknown": 1}),
+        "0x91 record overruns the payload": (body + bytes([rec.TAG_HI91, 4, 0]), 2, overrun),
+        "0x62 node count overruns the payload": (body + bytes([rec.TAG_GW, 0, 3, 0, 0, 0, 0, 0]), 2, overrun),
+        "legacy slot with no acceleration": (body + legacy_quat_only, 2, {"incomplete": 1}),
+        "NaN quaternion": (body + nan_node, 2, {"malformed": 1}),
+        "null node record": (body + rec.pack_gw([rec.pack_hi91(4, q, [0, 0, 1], tag=rec.TAG_NULL)]), 2, {}),
+        "empty payload": (b"", 0, {}),
     }
-    for name, (payload, n, counter) in cases.items():
+    for name, (payload, n, counters) in cases.items():
         dec = hipnuc.HipnucDecoder()
         out = dec.feed(hipnuc.encode_frame(payload), 0.0)
         assert [s.sensor for s in out] == [0, 1][:n], name
-        assert all(np.allclose(s.acc, 0.0, atol=1e-6) for s in out), name   # gravity removed along up
-        if counter:
-            assert getattr(dec.stats, counter) == 1, (name, dec.stats.as_dict())
+        assert all(np.allclose(s.acc, 0.0, atol=1e-5) for s in out), name   # gravity removed along up
+        counts = {k: v for k, v in dec.stats.as_dict().items() if k in ("unknown", "malformed", "incomplete") and v}
+        assert counts == counters, (name, counts)
         assert dec.stats.frames == 1, name
 
 

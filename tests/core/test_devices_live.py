@@ -5,10 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from gaip_blender.devices.rig import FRESH, MISSING, Rig, specs_for_ports
-from gaip_blender.devices.simulator import Simulator
-from gaip_blender.rotations import geodesic_angle, quat_to_matrix
-from gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender.devices.rig import FRESH, MISSING, Rig, specs_for_ports
+from gaip_mocap.gaip_blender.devices.simulator import Simulator
+from gaip_mocap.gaip_blender.rotations import geodesic_angle, quat_to_matrix
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 from test_calibration import smooth_motion
 
 

@@ -6,9 +6,9 @@ import time
 import numpy as np
 import pytest
 
-from gaip_blender.devices import gaip_line, ports
-from gaip_blender.devices.rig import FRESH, PortSpec, Rig
-from gaip_blender.errors import DeviceError
+from gaip_mocap.gaip_blender.devices import gaip_line, ports
+from gaip_mocap.gaip_blender.devices.rig import FRESH, PortSpec, Rig
+from gaip_mocap.gaip_blender.errors import DeviceError
 
 
 class TcpHub:

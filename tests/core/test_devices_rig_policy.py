@@ -1,8 +1,8 @@
 """Rig frame policy on synthetic arrival stamps (no threads, no ports): what frames contain and when."""
 import numpy as np
 
-from gaip_blender.devices.rig import FRESH, HELD, MISSING, FrameAssembler
-from gaip_blender.devices.sample import Sample
+from gaip_mocap.gaip_blender.devices.rig import FRESH, HELD, MISSING, FrameAssembler
+from gaip_mocap.gaip_blender.devices.sample import Sample
 
 
 def run(streams, until, fps=60.0, hold_s=0.1, groups=None):

@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaip_blender import online_protocol as op
-from gaip_blender.engine import Engine, chunk_plan
-from gaip_blender.errors import InputError, ModelError
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.rotations import geodesic_angle
+from gaip_mocap.gaip_blender import online_protocol as op
+from gaip_mocap.gaip_blender.engine import Engine, chunk_plan
+from gaip_mocap.gaip_blender.errors import InputError, ModelError
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.gaip_blender.rotations import geodesic_angle
 from onnx_fixture import random_take, tiny_model  # noqa: F401 (tiny_model is a fixture)
 
 REPO = Path(__file__).resolve().parents[2]
@@ -59,7 +59,7 @@ def test_unreadable_graph_with_matching_hash_is_refused(model_copy):
     onnx_path, card_path = model_copy
     onnx_path.write_bytes(b"this is not an onnx graph")
     card = json.loads(card_path.read_text())
-    from gaip_blender.model_card import sha256_file
+    from gaip_mocap.gaip_blender.model_card import sha256_file
 
     card["sha256"] = sha256_file(onnx_path)
     card_path.write_text(json.dumps(card))
@@ -227,7 +227,7 @@ def test_shipped_model_loads_and_verifies():
 def test_shipped_model_chunked_offline_within_a_tenth_of_a_degree():
     """The trained GRUs remember far back: the engine's chunk settings (card or defaults) must keep the
     chunked result of a long take within 0.1 deg mean joint angle of the whole-take result."""
-    from gaip_blender.commands.bench import motion_frames
+    from gaip_mocap.devtools.commands.bench import motion_frames
     eng = Engine()
     num = 2 * (eng.chunk + 2 * eng.context) + 301
     ori, acc = motion_frames(num)

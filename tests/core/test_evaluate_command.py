@@ -5,13 +5,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaip_blender.__main__ import main
-from gaip_blender.engine import Engine
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.imu_synth import synthesize_from_fk
-from gaip_blender.metrics import sequence_metrics
-from gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat
-from gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.devtools.cli import main
+from gaip_mocap.gaip_blender.engine import Engine
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.mocap_data.imu_synth import synthesize_from_fk
+from gaip_mocap.mocap_data.metrics import sequence_metrics
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 from onnx_fixture import tiny_model  # noqa: F401 (fixture)
 
 
@@ -24,7 +24,7 @@ def smooth_pose(num, seed):
 
 
 def write_gt_take(path, num, seed, ground_truth=True):
-    from gaip_blender.takefile import TakeWriter, identity_calibration
+    from gaip_mocap.gaip_blender.takefile import TakeWriter, identity_calibration
 
     pose = smooth_pose(num, seed)
     trans = np.zeros((num, 3))
@@ -110,7 +110,7 @@ def _mocap_clip():
 
 
 def test_mocap_source_synthesises_imus(tmp_path, tiny_model):  # noqa: F811
-    motion = pytest.importorskip("gaip_blender.motion")
+    motion = pytest.importorskip("mocap_data.motion")
     if not hasattr(motion, "load_smpl_motion"):
         pytest.skip("mocap readers not there")
     clip = _mocap_clip()

@@ -3,9 +3,10 @@ a planted bug is found, saved as a regression fixture with its note, and the run
 import random
 import types
 
-from gaip_blender.commands import fuzz, fuzz_targets
-from gaip_blender.commands.fuzz_targets import Target
-from gaip_blender.errors import InputError
+from gaip_mocap.devtools.commands import fuzz
+from gaip_mocap.devtools import fuzz_targets
+from gaip_mocap.devtools.fuzz_targets import Target
+from gaip_mocap.gaip_blender.errors import InputError
 
 
 def _planted_parser(data, workdir):

@@ -9,10 +9,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fuzz_support import OPS, assert_contract, check_mutated, fuzz_settings
-from gaip_blender.commands.fuzz_targets import seeds
-from gaip_blender.devices.gaip_line import GaipLineDecoder
-from gaip_blender.devices.hipnuc import HipnucDecoder
-from gaip_blender.devices.witmotion import WitMotionDecoder
+from gaip_mocap.devtools.fuzz_targets import seeds
+from gaip_mocap.gaip_blender.devices.gaip_line import GaipLineDecoder
+from gaip_mocap.gaip_blender.devices.hipnuc import HipnucDecoder
+from gaip_mocap.gaip_blender.devices.witmotion import WitMotionDecoder
 
 
 @fuzz_settings(150)

@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from fuzz_support import OPS, assert_contract, check_mutated, fuzz_settings
-from gaip_blender.commands.fuzz_targets import seeds
-from gaip_blender.takefile import _PREFIX, MAGIC
+from gaip_mocap.devtools.fuzz_targets import seeds
+from gaip_mocap.gaip_blender.takefile import _PREFIX, MAGIC
 
 JSON_VALUES = st.recursive(
     st.none() | st.booleans() | st.integers(-2**40, 2**40) | st.floats(allow_nan=False, allow_infinity=False)
@@ -110,7 +110,7 @@ def test_csv_mutations(seed, ops):
 
 def test_seeds_are_valid_files():
     """The fuzzers start from files the readers accept (otherwise they would fuzz only the error path)."""
-    from gaip_blender.commands.fuzz_targets import TARGETS
+    from gaip_mocap.devtools.fuzz_targets import TARGETS
     from fuzz_support import WORKDIR
     for name in ("take", "mvnx", "csv"):
         for data in seeds(name):
@@ -138,8 +138,8 @@ def test_mvnx_entity_expansion_bomb_is_refused_quickly(tmp_path):
 
 
 def test_mvnx_external_entities_are_never_read(tmp_path):
-    from gaip_blender.errors import InputError
-    from gaip_blender.importers import load_imu_file
+    from gaip_mocap.gaip_blender.errors import InputError
+    from gaip_mocap.gaip_blender.importers import load_imu_file
 
     secret = tmp_path / "secret.txt"
     secret.write_text("TOP-SECRET-CONTENT")

@@ -10,9 +10,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fuzz_support import OPS, assert_contract, check_mutated, fuzz_settings, WORKDIR
-from gaip_blender.errors import GaipError
-from gaip_blender.motion.maps import LANDMARKS, parse_map
-from gaip_blender.skeleton import JOINT_NAMES
+from gaip_mocap.gaip_blender.errors import GaipError
+from gaip_mocap.mocap_data.motion.maps import LANDMARKS, parse_map
+from gaip_mocap.gaip_blender.skeleton import JOINT_NAMES
 
 
 @fuzz_settings(100)
@@ -93,7 +93,7 @@ def test_skeleton_map_documents(doc):
 
 
 def test_targets_accept_their_seeds():
-    from gaip_blender.commands.fuzz_targets import TARGETS, seeds
+    from gaip_mocap.devtools.fuzz_targets import TARGETS, seeds
     for name in ("bvh", "bvh_retarget", "asf", "amc", "expmap", "expmap_skeleton", "skeleton_map", "model_card"):
         for data in seeds(name):
             if name in ("skeleton_map", "model_card"):

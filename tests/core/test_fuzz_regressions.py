@@ -5,7 +5,7 @@ import tracemalloc
 
 import pytest
 
-from gaip_blender.commands.fuzz_targets import TARGETS, finding_files
+from gaip_mocap.devtools.fuzz_targets import TARGETS, finding_files
 from fuzz_support import WORKDIR
 
 FILES = finding_files()

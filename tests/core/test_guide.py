@@ -81,9 +81,9 @@ def command_lines():
 
 
 def parser_for(command):
-    from gaip_blender.__main__ import COMMANDS
+    from gaip_mocap.devtools.cli import COMMANDS
     module, _ = COMMANDS[command]
-    mod = importlib.import_module(f"gaip_blender.commands.{module}")
+    mod = importlib.import_module(f"devtools.commands.{module}")
     p = argparse.ArgumentParser(prog=command, exit_on_error=False)
     mod.add_arguments(p)
     return p

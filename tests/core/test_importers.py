@@ -5,11 +5,11 @@ import pickle
 import numpy as np
 import pytest
 
-from gaip_blender.errors import InputError
-from gaip_blender.importers import load_imu_file
-from gaip_blender.importers.mvnx import ZUP_TO_SMPL, zup_rot_to_smpl, zup_vec_to_smpl
-from gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat, quat_to_matrix
-from gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.importers import load_imu_file
+from gaip_mocap.gaip_blender.importers.mvnx import ZUP_TO_SMPL, zup_rot_to_smpl, zup_vec_to_smpl
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat, quat_to_matrix
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 from onnx_fixture import random_take, tiny_model  # noqa: F401 (tiny_model is a fixture)
 
 
@@ -19,7 +19,7 @@ def rand_rot(rng, shape):
 
 # -- take ---------------------------------------------------------------------------------------
 def write_take(path, labels, quat, acc, calibration=None, gt=None):
-    from gaip_blender.takefile import TakeWriter
+    from gaip_mocap.gaip_blender.takefile import TakeWriter
 
     with TakeWriter(path, 60, labels, calibration=calibration, ground_truth=gt is not None) as w:
         t = np.arange(len(quat)) / 60
@@ -307,7 +307,7 @@ def test_csv_empty_cell_is_a_missing_sample(tmp_path):
     lines[2] = ",".join(cells)
     path.write_text("\n".join(lines))
     rec = load_imu_file(path)
-    from gaip_blender.sample_fill import invalid_mask
+    from gaip_mocap.gaip_blender.sample_fill import invalid_mask
 
     bad = invalid_mask(rec.ori, rec.acc, rec.valid)
     assert bad[0, 0] and bad.sum() == 1
@@ -321,7 +321,7 @@ def test_unknown_extension_and_missing_file(tmp_path):
 
 
 def test_imported_recording_runs_through_engine(tmp_path, tiny_model):
-    from gaip_blender.engine import Engine
+    from gaip_mocap.gaip_blender.engine import Engine
 
     ori, acc = random_take(50, seed=6)
     path = tmp_path / "e.csv"

@@ -5,12 +5,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gaip_blender import rotations as R
-from gaip_blender.errors import InputError
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.imu_realism import Realism
-from gaip_blender.imu_synth import free_acceleration, sensor_sites, site_offsets, synthesize
-from gaip_blender.skeleton import IMU_JOINTS, IMU_NAMES, rest_joints
+from gaip_mocap.gaip_blender import rotations as R
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.mocap_data.imu_realism import Realism
+from gaip_mocap.mocap_data.imu_synth import free_acceleration, sensor_sites, site_offsets, synthesize
+from gaip_mocap.gaip_blender.skeleton import IMU_JOINTS, IMU_NAMES, rest_joints
 
 FPS = 60.0
 
@@ -167,8 +167,8 @@ def test_noise_spec_parsing():
 
 
 def test_synth_writes_a_take_with_ground_truth(tmp_path):
-    from gaip_blender.commands.synth import write_take
-    from gaip_blender.takefile import read_take
+    from gaip_mocap.devtools.commands.synth import write_take
+    from gaip_mocap.gaip_blender.takefile import read_take
     m = wiggle(T=150)
     m.name, m.subject, m.licence, m.source = "w", "s1", "CC0", "test"
     target = tmp_path / "sub" / "w.gtake"
@@ -187,7 +187,7 @@ def test_synth_writes_a_take_with_ground_truth(tmp_path):
 
 
 def test_synth_plan(tmp_path):
-    from gaip_blender.commands.synth import plan
+    from gaip_mocap.devtools.commands.synth import plan
     src = tmp_path / "in"
     for rel in ("a/x.bvh", "b/x.bvh", "c.amc"):
         (src / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -204,8 +204,8 @@ def test_synth_plan(tmp_path):
 
 
 def test_synth_take_drops_a_tpose_first_frame(tmp_path):
-    from gaip_blender.commands.synth import write_take
-    from gaip_blender.takefile import read_take
+    from gaip_mocap.devtools.commands.synth import write_take
+    from gaip_mocap.gaip_blender.takefile import read_take
     m = wiggle(T=100)
     m.local_rots[0] = np.eye(3)
     m.local_rots[0, 16] = R.axis_rotation("Z", 1.5)  # reference frame far from the motion
@@ -221,8 +221,8 @@ FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
 
 @pytest.mark.skipif(not FIXTURES.is_dir(), reason="mocap fixtures not present")
 def test_cli_synth_on_real_fixture_clips(tmp_path, capsys):
-    from gaip_blender.__main__ import main
-    from gaip_blender.takefile import read_take
+    from gaip_mocap.devtools.cli import main
+    from gaip_mocap.gaip_blender.takefile import read_take
     out = tmp_path / "takes"
     assert main(["synth", str(FIXTURES), "--out", str(out), "--seed", "5"]) == 0
     takes = sorted(out.rglob("*.gtake"))

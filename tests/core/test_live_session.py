@@ -10,20 +10,20 @@ import numpy as np
 import pytest
 
 from onnx_fixture import tiny_model  # noqa: F401  (session fixture)
-from gaip_blender.calibration import Calibration
-from gaip_blender.devices.rig import MISSING, specs_for_ports
-from gaip_blender.devices.sample import free_acceleration
-from gaip_blender.devices.simulator import Simulator
-from gaip_blender.engine import Engine
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.importers import load_imu_file
-from gaip_blender.model_card import DEFAULT_MODEL
-from gaip_blender.live import wizard
-from gaip_blender.live.session import LiveSession, wait_until
-from gaip_blender.rotations import geodesic_angle, quat_to_matrix
-from gaip_blender.skeleton import IMU_NAMES
-from gaip_blender.take_solve import solve_take
-from gaip_blender.takefile import read_take
+from gaip_mocap.gaip_blender.calibration import Calibration
+from gaip_mocap.gaip_blender.devices.rig import MISSING, specs_for_ports
+from gaip_mocap.gaip_blender.devices.sample import free_acceleration
+from gaip_mocap.gaip_blender.devices.simulator import Simulator
+from gaip_mocap.gaip_blender.engine import Engine
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.gaip_blender.importers import load_imu_file
+from gaip_mocap.gaip_blender.model_card import DEFAULT_MODEL
+from gaip_mocap.gaip_blender.live import wizard
+from gaip_mocap.gaip_blender.live.session import LiveSession, wait_until
+from gaip_mocap.gaip_blender.rotations import geodesic_angle, quat_to_matrix
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender.take_solve import solve_take
+from gaip_mocap.gaip_blender.takefile import read_take
 from test_calibration import smooth_motion
 
 EXAMPLE = "examples/cmu94_indian_dance.gtake"

@@ -7,11 +7,11 @@ import time
 
 import pytest
 
-from gaip_blender import takefile
-from gaip_blender.devices.simulator import Simulator
-from gaip_blender.errors import GaipError
-from gaip_blender.live.session import LiveSession, wait_until
-from gaip_blender.takefile import read_take
+from gaip_mocap.gaip_blender import takefile
+from gaip_mocap.gaip_blender.devices.simulator import Simulator
+from gaip_mocap.gaip_blender.errors import GaipError
+from gaip_mocap.gaip_blender.live.session import LiveSession, wait_until
+from gaip_mocap.gaip_blender.takefile import read_take
 from test_calibration import smooth_motion
 from test_live_session import assert_take_is_rig_stream, rig_frames, specs, truth_calibration
 from test_take_disk_errors import FailingOs

@@ -1,8 +1,8 @@
 """The mannequin's capsules (numpy): closed meshes whose every vertex is `radius` from its segment."""
 import numpy as np
 
-from gaip_blender import mannequin
-from gaip_blender.blender_space import rest_bone_layout
+from gaip_mocap.gaip_blender import mannequin
+from gaip_mocap.gaip_blender.blender_space import rest_bone_layout
 
 
 def point_segment_distance(p, a, b):

@@ -1,10 +1,10 @@
-"""Metrics with known answers (FACTS §4)."""
+"""Metrics with known answers (docs/references.md#metrics)."""
 import numpy as np
 import pytest
 
-from gaip_blender import metrics
-from gaip_blender.rotations import axis_angle_to_matrix, normalize
-from gaip_blender.skeleton import IGNORED_JOINTS
+from gaip_mocap.mocap_data import metrics
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, normalize
+from gaip_mocap.gaip_blender.skeleton import IGNORED_JOINTS
 
 
 def random_pose(num, rng):
@@ -26,7 +26,7 @@ def test_identical_poses_have_zero_error():
 
 
 def descendants(joint):
-    from gaip_blender.skeleton import PARENTS
+    from gaip_mocap.gaip_blender.skeleton import PARENTS
     out = {joint}
     for j, p in enumerate(PARENTS):
         if p in out:
@@ -120,7 +120,7 @@ def test_aggregate_means_of_sequence_means():
 
 def toy_smpl(path, rng, posedirs=False):
     """A 72-vertex stand-in for an SMPL .npz: 3 vertices per joint, one of them on the joint."""
-    from gaip_blender.skeleton import PARENTS, rest_joints
+    from gaip_mocap.gaip_blender.skeleton import PARENTS, rest_joints
 
     joints = rest_joints()
     verts = np.repeat(joints, 3, axis=0) + np.concatenate(
@@ -135,9 +135,9 @@ def toy_smpl(path, rng, posedirs=False):
 
 
 def test_mesh_error_matches_rigid_skinning(tmp_path):
-    from gaip_blender.fk import forward_kinematics
-    from gaip_blender.skeleton import PARENTS, rest_joints
-    from gaip_blender.smpl_mesh import load_smpl_model, skin
+    from gaip_mocap.gaip_blender.fk import forward_kinematics
+    from gaip_mocap.gaip_blender.skeleton import PARENTS, rest_joints
+    from gaip_mocap.mocap_data.smpl_mesh import load_smpl_model, skin
 
     rng = np.random.default_rng(6)
     verts = toy_smpl(tmp_path / "toy.npz", rng)
@@ -172,7 +172,7 @@ def test_mesh_error_zero_for_same_pose_even_with_pose_blend_shapes(tmp_path):
 
 
 def test_mesh_error_unavailable_without_model_and_never_zero(tmp_path):
-    from gaip_blender.errors import InputError
+    from gaip_mocap.gaip_blender.errors import InputError
 
     pose = random_pose(3, np.random.default_rng(5))
     assert metrics.mesh_error(pose, pose) is None

@@ -6,17 +6,17 @@ torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 pytest.importorskip("onnxruntime")
 
-from gaip_blender import rotations as R  # noqa: E402
-from gaip_blender import skeleton as S  # noqa: E402
-from gaip_blender.fk import forward_kinematics  # noqa: E402
-from gaip_blender.model_card import verify_model  # noqa: E402
-from models.data import synthetic_clip  # noqa: E402
-from models.export import OPSET, export_onnx, ort_session, random_inputs  # noqa: E402
-from models.export import main as export_main  # noqa: E402
-from models.graph import InferenceGraph  # noqa: E402
+from gaip_mocap.gaip_blender import rotations as R  # noqa: E402
+from gaip_mocap.gaip_blender import skeleton as S  # noqa: E402
+from gaip_mocap.gaip_blender.fk import forward_kinematics  # noqa: E402
+from gaip_mocap.gaip_blender.model_card import verify_model  # noqa: E402
+from gaip_mocap.models.data import synthetic_clip  # noqa: E402
+from gaip_mocap.models.export import OPSET, export_onnx, ort_session, random_inputs  # noqa: E402
+from gaip_mocap.models.export import main as export_main  # noqa: E402
+from gaip_mocap.models.inference_graph import InferenceGraph  # noqa: E402
 from onnx_fixture import tiny_model  # noqa: E402,F401 (a fixture)
-from models.normalisation import normalise  # noqa: E402
-from models.regressor import build_model  # noqa: E402
+from gaip_mocap.models.normalisation import normalise  # noqa: E402
+from gaip_mocap.models.regressor import build_model  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +94,7 @@ def test_normalisation_removes_a_global_rotation():
 
 def test_export_cli_writes_a_card_the_engine_accepts(tmp_path):
     import signal
-    from models.train import main as train_main
+    from gaip_mocap.models.train import main as train_main
     run = tmp_path / "run"
     handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     assert train_main(["--config", "models/configs/tiny.json", "--synthetic", "2", "--out", str(run),
@@ -106,7 +106,7 @@ def test_export_cli_writes_a_card_the_engine_accepts(tmp_path):
     card, _ = verify_model(out, tmp_path / "gaip.json")
     assert card["training"]["config"]["name"] == "tiny" and card["opset"] == OPSET
     assert max(card["export"]["parity_max_abs_diff"].values()) < 1e-4
-    from gaip_blender.engine import Engine
+    from gaip_mocap.gaip_blender.engine import Engine
     eng = Engine(out)                                        # the card's geometry reaches the engine
     assert (eng.chunk, eng.context, eng.batch) == (600, 32, 3) == tuple(card["inference"].values())
     with pytest.raises(SystemExit, match="three integers"):
@@ -114,7 +114,7 @@ def test_export_cli_writes_a_card_the_engine_accepts(tmp_path):
 
 
 def test_chunk_sweep_recommends_a_geometry_within_its_limit(tiny_model, capsys):
-    from models.chunk_sweep import main as sweep_main
+    from gaip_mocap.models.chunk_sweep import main as sweep_main
     assert sweep_main(["--onnx", str(tiny_model[0]), "--cache", "", "--rounds", "1", "--limit-deg", "0.1"]) == 0
     out = capsys.readouterr().out
     rows = [ln.split() for ln in out.splitlines() if ln[:6].strip().isdigit()]

@@ -10,9 +10,9 @@ import shutil
 import numpy as np
 import pytest
 
-from gaip_blender.engine import Engine
-from gaip_blender.errors import ModelError
-from gaip_blender.model_card import sha256_file
+from gaip_mocap.gaip_blender.engine import Engine
+from gaip_mocap.gaip_blender.errors import ModelError
+from gaip_mocap.gaip_blender.model_card import sha256_file
 from onnx_fixture import random_take, tiny_model  # noqa: F401 (fixture)
 
 
@@ -139,7 +139,7 @@ def test_altered_graph_contract_with_a_matching_hash_is_refused_unrun(model, ort
 
 def test_altered_graph_with_a_rewritten_card_is_refused_by_the_engine_contract(model, ort_calls):
     """Even a card written from the altered graph itself does not get a 17-sensor model run."""
-    from gaip_blender.model_card import write_card
+    from gaip_mocap.gaip_blender.model_card import write_card
 
     onnx_path, card_path = model
     _edit_graph(onnx_path, _seventeen_sensors)

@@ -1,9 +1,9 @@
-"""Graph builders and the s-GC layer of the GAIP model (models/graphs.py, models/sgc.py)."""
+"""Graph builders and the s-GC layer of the GAIP model (models/skeleton_graphs.py, models/sgc.py)."""
 import numpy as np
 import pytest
 
-from gaip_blender import skeleton as S
-from models import graphs as G
+from gaip_mocap.gaip_blender import skeleton as S
+from gaip_mocap.models import skeleton_graphs as G
 
 GRAPHS = [(G.imu_graph, 6), (G.trunk_graph, 16), (G.smpl_graph, 24)]
 
@@ -56,7 +56,7 @@ def test_trunk_and_imu_layout_match_the_skeleton():
 
 def test_sgc_layer_is_residual_and_follows_the_graph():
     torch = pytest.importorskip("torch")
-    from models.sgc import SGC
+    from gaip_mocap.models.sgc import SGC
     g = G.smpl_graph()
     layer = SGC(g, 3)
     x = torch.randn(2, 5, 24, 3)

@@ -1,4 +1,4 @@
-"""models/lean_graph.py: the hand-written ONNX graph computes what the torch InferenceGraph computes."""
+"""models/lean_onnx_graph.py: the hand-written ONNX graph computes what the torch InferenceGraph computes."""
 import numpy as np
 import pytest
 
@@ -6,15 +6,15 @@ torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 pytest.importorskip("onnxruntime")
 
-from gaip_blender import skeleton as S  # noqa: E402
-from gaip_blender.engine import Engine  # noqa: E402
-from gaip_blender.fk import forward_kinematics  # noqa: E402
-from gaip_blender.model_card import write_card  # noqa: E402
-from models import lean_graph  # noqa: E402
-from models.data import synthetic_clip  # noqa: E402
-from models.export import OPSET, export_onnx, ort_session, random_inputs  # noqa: E402
-from models.graph import InferenceGraph  # noqa: E402
-from models.regressor import build_model  # noqa: E402
+from gaip_mocap.gaip_blender import skeleton as S  # noqa: E402
+from gaip_mocap.gaip_blender.engine import Engine  # noqa: E402
+from gaip_mocap.gaip_blender.fk import forward_kinematics  # noqa: E402
+from gaip_mocap.gaip_blender.model_card import write_card  # noqa: E402
+from gaip_mocap.models import lean_onnx_graph as lean_graph  # noqa: E402
+from gaip_mocap.models.data import synthetic_clip  # noqa: E402
+from gaip_mocap.models.export import OPSET, export_onnx, ort_session, random_inputs  # noqa: E402
+from gaip_mocap.models.inference_graph import InferenceGraph  # noqa: E402
+from gaip_mocap.models.regressor import build_model  # noqa: E402
 
 CONFIGS = {
     "gaip": {"arch": "gaip", "hidden": 16},
@@ -62,7 +62,7 @@ def test_lean_graph_reproduces_the_torch_module(lean_and_torch, name):
         assert np.abs(lp - tp.numpy()).max() < 1e-4
         assert np.abs(lj - tj.numpy()).max() < 1e-4
     lean, full = onnx.load(str(lean_path)), onnx.load(str(torch_path))
-    assert lean.producer_name == "models.lean_graph"
+    assert lean.producer_name == "models.lean_onnx_graph"
     assert len(lean.graph.node) < len(full.graph.node) / 2
 
 
@@ -95,4 +95,4 @@ def test_unsupported_architectures_fall_back_to_the_torch_export(tmp_path):
     graph = InferenceGraph(build_model({"arch": "transpose", "hidden": 8})).eval()   # LSTM peer
     assert not lean_graph.supports(graph.regressor)
     path = export_onnx(graph, tmp_path / "t.onnx", lean=True)
-    assert onnx.load(str(path)).producer_name != "models.lean_graph"
+    assert onnx.load(str(path)).producer_name != "models.lean_onnx_graph"

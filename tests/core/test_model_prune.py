@@ -5,11 +5,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from models.data import prepare, synthetic_clips  # noqa: E402
-from models.prune import prune  # noqa: E402
-from models.regressor import build_model  # noqa: E402
-from models.export import main as export_main  # noqa: E402
-from models.train import main  # noqa: E402
+from gaip_mocap.models.data import prepare, synthetic_clips  # noqa: E402
+from gaip_mocap.models.prune import prune  # noqa: E402
+from gaip_mocap.models.regressor import build_model  # noqa: E402
+from gaip_mocap.models.export import main as export_main  # noqa: E402
+from gaip_mocap.models.train import main  # noqa: E402
 
 CFG = {"arch": "gaip", "hidden": 12, "dropout": 0.0}
 

@@ -6,8 +6,8 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from gaip_blender import metrics as M  # noqa: E402
-from gaip_blender.model_card import DEFAULT_MODEL, verify_model  # noqa: E402
+from gaip_mocap.mocap_data import metrics as M  # noqa: E402
+from gaip_mocap.gaip_blender.model_card import DEFAULT_MODEL, verify_model  # noqa: E402
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
 pytestmark = pytest.mark.skipif(not DEFAULT_MODEL.exists(), reason="models/gaip.onnx not shipped")
@@ -32,9 +32,9 @@ def test_card_matches_the_file_and_documents_the_training():
     ("HDM_bd_depositFloorR_001_120_short.amc", 0.75),  # HDM05: another lab, never trained on
 ])
 def test_trained_model_beats_the_rest_pose(name, ratio):
-    from gaip_blender.engine import Engine
-    from gaip_blender.imu_synth import synthesize
-    from gaip_blender.motion import load_smpl_motion
+    from gaip_mocap.gaip_blender.engine import Engine
+    from gaip_mocap.mocap_data.imu_synth import synthesize
+    from gaip_mocap.mocap_data.motion import load_smpl_motion
     motion = load_smpl_motion(FIXTURES / name)
     ori, acc = synthesize(motion)
     engine = Engine()
@@ -50,9 +50,9 @@ def test_trained_model_beats_the_rest_pose(name, ratio):
 def test_shipped_engine_chunks_a_long_take_within_a_tenth_of_a_degree():
     """The engine's chunk geometry for the shipped model (the card's tuning or the defaults) against the
     whole take in one window, on the bench's input (the example take, 3600 frames)."""
-    from gaip_blender.commands.bench import motion_frames
-    from gaip_blender.engine import Engine, chunk_plan
-    from gaip_blender.rotations import geodesic_angle
+    from gaip_mocap.devtools.commands.bench import motion_frames
+    from gaip_mocap.gaip_blender.engine import Engine, chunk_plan
+    from gaip_mocap.gaip_blender.rotations import geodesic_angle
     ori, acc = motion_frames(3600)
     eng = Engine(threads=1)
     assert len(chunk_plan(len(ori), eng.chunk, eng.context)) >= 2       # really chunked

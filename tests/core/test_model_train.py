@@ -6,11 +6,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from models import losses as L  # noqa: E402
-from models.data import WindowSampler, prepare, synthetic_clips  # noqa: E402
-from models.discriminator import Discriminator  # noqa: E402
-from models.regressor import build_model  # noqa: E402
-from models.train import load_config, main, train_settings, train_step  # noqa: E402
+from gaip_mocap.models import losses as L  # noqa: E402
+from gaip_mocap.models.data import WindowSampler, prepare, synthetic_clips  # noqa: E402
+from gaip_mocap.models.discriminator import Discriminator  # noqa: E402
+from gaip_mocap.models.regressor import build_model  # noqa: E402
+from gaip_mocap.models.train import load_config, main, train_settings, train_step  # noqa: E402
 
 TINY = "models/configs/tiny.json"
 
@@ -113,7 +113,7 @@ def test_every_config_builds_a_model_that_trains(config):
 
 
 def test_ablation_switches_change_the_network():
-    from models.train import apply_overrides
+    from gaip_mocap.models.train import apply_overrides
     cfg = load_config(TINY)
     n = lambda c: sum(p.numel() for p in build_model(c["model"]).parameters())  # noqa: E731
     full = n(cfg)

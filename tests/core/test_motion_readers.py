@@ -4,13 +4,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaip_blender.errors import InputError
-from gaip_blender.motion import clip_info, iter_motion_files, read_source
-from gaip_blender.motion.asfamc import read_amc, read_asf
-from gaip_blender.motion.bvh import read_bvh
-from gaip_blender.motion.framerate import true_fps
-from gaip_blender.motion.resample import resample
-from gaip_blender.rotations import axis_rotation, geodesic_angle
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.mocap_data.motion import clip_info, iter_motion_files, read_source
+from gaip_mocap.mocap_data.motion.asfamc import read_amc, read_asf
+from gaip_mocap.mocap_data.motion.bvh import read_bvh
+from gaip_mocap.mocap_data.motion.framerate import true_fps
+from gaip_mocap.mocap_data.motion.resample import resample
+from gaip_mocap.gaip_blender.rotations import axis_rotation, geodesic_angle
 
 FIX = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
 CORPUS = Path(__file__).resolve().parents[3] / "shared" / "data" / "mocap"

@@ -4,12 +4,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaip_blender.errors import InputError
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.motion import detect_map, load_map, load_smpl_motion, read_source
-from gaip_blender.motion.check import check_file
-from gaip_blender.motion.retarget import retarget
-from gaip_blender.rotations import geodesic_angle
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.mocap_data.motion import detect_map, load_map, load_smpl_motion, read_source
+from gaip_mocap.mocap_data.motion.check import check_file
+from gaip_mocap.mocap_data.motion.retarget import retarget
+from gaip_mocap.gaip_blender.rotations import geodesic_angle
 
 FIX = Path(__file__).resolve().parents[1] / "fixtures" / "mocap"
 CLIPS = ["cmu-daz_salsa_01_short.bvh", "cmu-cc_002_01_short.bvh", "HDM_bd_depositFloorR_001_120_short.amc",

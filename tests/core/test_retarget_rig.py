@@ -5,13 +5,13 @@ written out here in numpy; tests/blender/test_retarget_rig.py checks the same in
 import numpy as np
 import pytest
 
-from gaip_blender import retarget_rig as rr
-from gaip_blender.blender_space import SMPL_TO_BLENDER
-from gaip_blender.errors import InputError
-from gaip_blender.fk import forward_kinematics
-from gaip_blender.motion import load_smpl_motion
-from gaip_blender.rotations import axis_angle_to_matrix, quat_to_matrix
-from gaip_blender.skeleton import PARENTS, rest_joints
+from gaip_mocap.gaip_blender import retarget_rig as rr
+from gaip_mocap.gaip_blender.blender_space import SMPL_TO_BLENDER
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.mocap_data.motion import load_smpl_motion
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, quat_to_matrix
+from gaip_mocap.gaip_blender.skeleton import PARENTS, rest_joints
 from pathlib import Path
 
 
@@ -149,7 +149,7 @@ def test_presets_and_prefixes_are_recognised():
     names = ["mixamorig1:" + n for n in rr.MIXAMO] + ["mixamorig1:HeadTop_End"]
     preset, bmap = rr.detect_preset(names)
     assert preset == "mixamo" and bmap.key[16] == "mixamorig1:LeftArm" and 22 not in bmap.key
-    from gaip_blender.skeleton import JOINT_NAMES
+    from gaip_mocap.gaip_blender.skeleton import JOINT_NAMES
     preset, bmap = rr.detect_preset(["root"] + list(JOINT_NAMES))
     assert preset == "smplx" and bmap.key[0] == "pelvis" and len(bmap.key) == 24
     assert rr.detect_preset(["Bone", "Bone.001"]) == ("generic", None)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from gaip_blender import rotations as R
+from gaip_mocap.gaip_blender import rotations as R
 
 
 def random_rots(n, seed=0):

@@ -3,8 +3,8 @@ the one-frame check the live path uses, in float32 and float64, and the hold cop
 import numpy as np
 import pytest
 
-from gaip_blender.rotations import axis_angle_to_matrix
-from gaip_blender.sample_fill import ACC_LIMIT, fill_invalid, invalid_mask
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+from gaip_mocap.gaip_blender.sample_fill import ACC_LIMIT, fill_invalid, invalid_mask
 
 
 def defective_take(num=400, seed=0):

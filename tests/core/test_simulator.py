@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import serial
 
-from gaip_blender import calibration as cal
-from gaip_blender.devices import gaip_line, witmotion
-from gaip_blender.devices.rig import PortSpec, Rig
-from gaip_blender.devices.simulator import Simulator
-from gaip_blender.rotations import geodesic_angle
-from gaip_blender.skeleton import IMU_NAMES
-from gaip_blender.takefile import TakeWriter, identity_calibration
-from gaip_blender.rotations import matrix_to_quat
+from gaip_mocap.gaip_blender import calibration as cal
+from gaip_mocap.gaip_blender.devices import gaip_line, witmotion
+from gaip_mocap.gaip_blender.devices.rig import PortSpec, Rig
+from gaip_mocap.gaip_blender.devices.simulator import Simulator
+from gaip_mocap.gaip_blender.rotations import geodesic_angle
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender.takefile import TakeWriter, identity_calibration
+from gaip_mocap.gaip_blender.rotations import matrix_to_quat
 from test_calibration import smooth_motion
 from conftest import default_sigint  # noqa: E402
 

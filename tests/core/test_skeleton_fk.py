@@ -1,8 +1,8 @@
 import numpy as np
 
-from gaip_blender import rotations as R
-from gaip_blender import skeleton as S
-from gaip_blender.fk import forward_kinematics, global_to_local
+from gaip_mocap.gaip_blender import rotations as R
+from gaip_mocap.gaip_blender import skeleton as S
+from gaip_mocap.gaip_blender.fk import forward_kinematics, global_to_local
 
 
 def test_topology_sets():

@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from smpl_synthetic import synthetic_smpl_arrays, write_npz, write_pkl
-from gaip_blender import metrics
-from gaip_blender.errors import InputError
-from gaip_blender.rotations import axis_angle_to_matrix
-from gaip_blender.skeleton import PARENTS
-from gaip_blender.skeleton import rest_joints
-from gaip_blender.smpl_body import load_smpl_body, shaped, smpl_model
-from gaip_blender.smpl_mesh import load_smpl_model, skin
+from gaip_mocap.mocap_data import metrics
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+from gaip_mocap.gaip_blender.skeleton import PARENTS
+from gaip_mocap.gaip_blender.skeleton import rest_joints
+from gaip_mocap.gaip_blender.smpl_body import load_smpl_body, shaped
+from gaip_mocap.mocap_data.smpl_mesh import smpl_model
+from gaip_mocap.mocap_data.smpl_mesh import load_smpl_model, skin
 
 
 @pytest.fixture

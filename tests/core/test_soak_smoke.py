@@ -3,7 +3,7 @@ every emitted frame is recorded, the take reads back intact. The real figures co
 `python -m gaip_blender soak` (docs/reliability.md)."""
 import pytest
 
-from gaip_blender.commands.soak import report, soak
+from gaip_mocap.devtools.commands.soak import report, soak
 
 
 @pytest.mark.parametrize("protocol", ["gaip", "hipnuc"])

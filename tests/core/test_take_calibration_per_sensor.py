@@ -2,12 +2,12 @@
 calibration.to_dict when the sensors' R_GI differ) imports to the true model-frame motion."""
 import numpy as np
 
-from gaip_blender.calibration import Calibration
-from gaip_blender.devices.simulator import random_rotations
-from gaip_blender.importers import load_imu_file
-from gaip_blender.rotations import geodesic_angle, matrix_to_quat
-from gaip_blender.skeleton import IMU_NAMES
-from gaip_blender.takefile import TakeWriter
+from gaip_mocap.gaip_blender.calibration import Calibration
+from gaip_mocap.gaip_blender.devices.simulator import random_rotations
+from gaip_mocap.gaip_blender.importers import load_imu_file
+from gaip_mocap.gaip_blender.rotations import geodesic_angle, matrix_to_quat
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender.takefile import TakeWriter
 from test_calibration import smooth_motion
 
 

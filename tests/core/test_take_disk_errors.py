@@ -18,9 +18,9 @@ import uuid
 import numpy as np
 import pytest
 
-from gaip_blender import takefile
-from gaip_blender.errors import InputError
-from gaip_blender.takefile import TakeWriteError, TakeWriter, read_take
+from gaip_mocap.gaip_blender import takefile
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.takefile import TakeWriteError, TakeWriter, read_take
 
 LABELS = [f"s{i}" for i in range(6)]
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaip_blender.takefile import TakeWriter, read_take
+from gaip_mocap.gaip_blender.takefile import TakeWriter, read_take
 
 ROOT = Path(__file__).resolve().parents[2]
 KILLS = 20

@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 
 from onnx_fixture import random_take, tiny_model  # noqa: F401
-from gaip_blender.engine import Engine
-from gaip_blender.errors import InputError
-from gaip_blender.rotations import axis_rotation, geodesic_angle, matrix_to_quat
-from gaip_blender.skeleton import IMU_NAMES
-from gaip_blender.take_solve import resample_imu, solve_take, take_name
-from gaip_blender.takefile import TakeWriter, identity_calibration
+from gaip_mocap.gaip_blender.engine import Engine
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.rotations import axis_rotation, geodesic_angle, matrix_to_quat
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender.take_solve import resample_imu, solve_take, take_name
+from gaip_mocap.gaip_blender.takefile import TakeWriter, identity_calibration
 
 
 def spinning(num, fps):

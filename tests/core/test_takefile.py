@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaip_blender.errors import InputError
-from gaip_blender.skeleton import IMU_NAMES
-from gaip_blender.takefile import MAGIC, TakeWriter, identity_calibration, read_take
+from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
+from gaip_mocap.gaip_blender.takefile import MAGIC, TakeWriter, identity_calibration, read_take
 
 S = len(IMU_NAMES)
 

@@ -11,7 +11,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from onnx_fixture import tiny_model, write_random_take  # noqa: E402,F401
-from gaip_blender.skeleton import scheme_names  # noqa: E402
+from gaip_mocap.gaip_blender.skeleton import scheme_names  # noqa: E402
 from blender_support import import_back, world_heads  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -41,8 +41,19 @@ def test_zip_is_built_validated_and_holds_only_the_extension(linux_zip):
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
     names = build.check_zip(path, "linux-x64")
-    assert "operators/armature.py" in names and "gaip_blender/blender_space.py" in names
+    assert "blender/armature.py" in names and "gaip_blender/blender_space.py" in names
     assert not any(n.startswith(("tests/", "docs/", "scripts/")) for n in names)
+    # Only what runs: every module of the runtime folders, less the developer entry point, and
+    # nothing else (no devtools/, mocap_data/, examples/, dev install files).
+    runtime = {f.relative_to(ROOT).as_posix() for d in ("gaip_blender", "blender", "operators", "ui")
+               if (ROOT / d).is_dir() for f in (ROOT / d).rglob("*.py") if "__pycache__" not in f.parts}
+    runtime -= {"gaip_blender/__main__.py"}
+    assert {n for n in names if n.endswith(".py")} == runtime | {"__init__.py"}
+    assert {n.split("/")[0] for n in names} <= {"__init__.py", "README.md", "blender_manifest.toml", "gaip_blender",
+                                                 "blender", "operators", "ui", "models", "wheels"}, sorted(names)
+    shipped_models = [n for n in names if n.startswith("models/")]
+    assert "models/gaip.onnx" in shipped_models and all(n.endswith((".onnx", ".json")) and n.count("/") == 1
+                                                        for n in shipped_models), shipped_models
     with zipfile.ZipFile(path) as zf:
         manifest = zf.read("blender_manifest.toml").decode()
     assert 'id = "gaip_mocap"' in manifest and 'blender_version_min = "4.2.0"' in manifest

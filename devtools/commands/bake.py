@@ -1,0 +1,132 @@
+"""Bake IMU files to Actions in a .blend, headless (runs Blender's bpy in this process).
+
+  python -m gaip_blender bake INPUT... --out takes.blend [--mode online|offline] [--armature NAME|new]
+         [--bvh-dir DIR] [--fbx-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
+
+INPUT: IMU files (.gtake, DIP-IMU .pkl, Xsens .mvnx, .csv) or folders searched for them. Each file
+becomes one Action named after it (its file name without extension) on one armature: `new` (default)
+creates an SMPL armature, NAME uses that armature of the --out file (which is then opened first; an
+existing --out file is always added to, and a take baked again replaces its Action). --bvh-dir also
+exports every baked take with Blender's own BVH exporter, --fbx-dir with its FBX exporter
+(armature + its meshes, the take's Action baked). A file that fails is reported and skipped;
+a summary ends the run and the exit status is 1 if any file failed. The .blend is written atomically
+(temporary file, then rename) and not at all when no file could be baked.
+"""
+import os
+import sys
+import time
+from pathlib import Path
+
+from gaip_mocap.gaip_blender.errors import InputError
+
+
+def add_arguments(parser):
+    parser.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help="IMU file or folder")
+    parser.add_argument("--out", required=True, type=Path, help="the .blend to write (added to if it exists)")
+    parser.add_argument("--mode", choices=("offline", "online"), default="offline",
+                        help="offline: bidirectional, best quality (default); online: live-equivalent")
+    parser.add_argument("--armature", default="new", metavar="NAME|new",
+                        help="armature of --out to key, or 'new' for a new SMPL armature (default)")
+    parser.add_argument("--bvh-dir", type=Path, default=None, metavar="DIR", help="also export each take to DIR/<take>.bvh")
+    parser.add_argument("--fbx-dir", type=Path, default=None, metavar="DIR",
+                        help="also export each take to DIR/<take>.fbx (armature, its meshes, the take's animation)")
+    parser.add_argument("--model", type=Path, default=None, help="ONNX model, card beside it (default: shipped)")
+    parser.add_argument("--scheme", choices=("smpl", "smplx", "fbx"), default="smpl",
+                        help="bone names of a new armature (default smpl)")
+    parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+
+
+def expand_inputs(inputs, is_imu_file):
+    """Files as given, folders expanded to their IMU files (sorted). Missing paths stay in the list
+    (they fail as files, reported with the others); an empty folder is an InputError."""
+    out = []
+    for p in inputs:
+        if p.is_dir():
+            found = sorted(q for q in p.rglob("*") if q.is_file() and is_imu_file(q))
+            if not found:
+                raise InputError("no IMU files (.gtake, .pkl, .mvnx, .csv) in this folder", path=p)
+            out += found
+        else:
+            out.append(p)
+    return out
+
+
+def save_blend(bpy, out):
+    out = out.resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}.blend")
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp), compress=True, copy=True)
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return out
+
+
+def export_fbx_all(ext, results, folder):
+    """Each baked take to folder/<action>.fbx with Blender's FBX exporter; returns how many failed."""
+    import bpy
+    from gaip_mocap.blender.export_take import export_take
+    failed = 0
+    for r in results:
+        if r.error:
+            continue
+        try:
+            path = export_take(bpy.data.objects[r.armature], bpy.data.actions[r.action], Path(folder) / f"{r.action}.fbx")
+            print(f"fbx     {r.path} -> {path}", flush=True)
+        except Exception as exc:  # one export must not stop the others; it fails the run
+            failed += 1
+            print(f"FAILED  {r.path}: baked to Action {r.action!r}, but the FBX export failed ({exc})",
+                  file=sys.stderr, flush=True)
+    return failed
+
+
+def run(args):
+    if args.out.suffix.lower() != ".blend":
+        raise InputError("--out must be a .blend file", path=args.out)
+    from ..bpy_process import import_bpy, load_extension
+    bpy = import_bpy()
+    ext = load_extension()
+    baking = ext.blender.baking
+    errors = ext.gaip_blender.errors
+    paths = expand_inputs(args.inputs, ext.gaip_blender.importers.is_imu_file)
+    t0 = time.perf_counter()
+    try:
+        if args.out.is_file():
+            bpy.ops.wm.open_mainfile(filepath=str(args.out.resolve()), load_ui=False)
+            print(f"opened {args.out} (adding to it)")
+        else:
+            bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        engine = baking.get_engine(args.model, threads=args.threads)
+        scene = bpy.context.scene
+        target = baking.NEW if args.armature == "new" else args.armature
+        n = len(paths)
+        results, obj = baking.bake_files(
+            scene, paths, engine, args.mode, target, args.scheme, bvh_dir=args.bvh_dir,
+            progress=lambda i, total, p: print(f"[{i + 1}/{total}] {p}", flush=True))
+    except errors.GaipError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    fbx_dir = getattr(args, "fbx_dir", None)  # callers building args by hand may leave it out
+    fbx_failed = export_fbx_all(ext, results, fbx_dir) if fbx_dir is not None else 0
+    for line in baking.summary_lines(results)[:-1]:
+        print(line, file=sys.stdout if line.startswith("ok") else sys.stderr, flush=True)
+    baked = [r for r in results if not r.error]
+    if baked:
+        scene.frame_set(scene.frame_start)
+        try:
+            out = save_blend(bpy, args.out)
+        except Exception as exc:  # bpy raises RuntimeError("Error: cannot write ...") on a full disk etc.
+            reason = str(exc).removeprefix("Error: ").strip()
+            print(f"error: {args.out}: could not write the .blend ({reason}); {len(baked)} baked take(s) not "
+                  "saved" + (", the existing file is unchanged" if args.out.is_file() else ""),
+                  file=sys.stderr, flush=True)
+            return 1
+        print(f"wrote {out}: {len(baked)} Action(s) on armature {obj.name!r}, mode {args.mode}, "
+              f"model {engine.card.get('version')}")
+    summary = baking.summary_lines(results)[-1]
+    if fbx_failed:
+        summary += f", {fbx_failed} FBX export(s) failed"
+    print(f"summary: {summary} in {time.perf_counter() - t0:.1f} s" + ("" if baked else "; nothing written"))
+    return 0 if all(r.ok for r in results) and n and not fbx_failed else 1

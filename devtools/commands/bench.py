@@ -1,0 +1,271 @@
+"""Benchmark the engine and the keyframing against their baselines, and a 10-minute bake end to end.
+
+  python -m gaip_blender bench [--json OUT] [--model MODEL.onnx] [--quick]
+
+Prints each figure next to its baseline with the ratio (single-threaded engine and PyTorch):
+  1. offline: engine frames/s (chunked, batched) vs the same weights in PyTorch run the paper's way
+     (the whole sequence through the bidirectional network at once); for context (printed, not in
+     the JSON) also PyTorch at the paper's width (models/configs/paper.json, hidden 256, untrained);
+  2. online: per-frame latency p50/p99 of engine.stream().push vs PyTorch evaluating the 26-frame
+     window for every frame;
+  3. keys/s of blender.keyframing.write_pose_action vs pose_bone.keyframe_insert (the baseline is
+     timed on fewer frames: it only gets slower as curves grow, so its rate is flattering);
+  4. seconds to import, infer (offline) and key a 10-minute take (36k frames at 60 fps) in Blender.
+(3) and (4) run bpy in this process. PyTorch (only imported here, from models/) loads the checkpoint
+named in the model card when it is there and reproduces the ONNX output; otherwise the torch module is
+built from the card's config (models/configs/cpu.json without a model) and exported in the same run,
+and the engine figures are measured on that export, so both sides always run identical weights.
+Input motion: the example take, played forwards and backwards to the needed length.
+JSON (--json): offline_fps, offline_ref_fps, online_p50_ms, online_p99_ms, online_ref_p99_ms,
+keys_per_s, keys_ref_per_s, bake_10min_s.
+"""
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gaip_mocap.mocap_data.bench_input import motion_frames
+
+ROOT = Path(__file__).resolve().parents[2]
+TARGETS = {"online_p99_ms": 2.0, "offline_ratio": 10.0, "bake_10min_s": 15.0}
+
+
+def add_arguments(parser):
+    parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the figures as JSON")
+    parser.add_argument("--model", type=Path, default=None, help="ONNX model, card beside it (default: shipped)")
+    parser.add_argument("--quick", action="store_true", help="fewer frames everywhere (a smoke run, noisy figures)")
+
+
+# -- the two sides: engine and PyTorch with identical weights -------------------------------------
+def load_sides(model_path, workdir, log):
+    """(engine, torch graph, note). See the module docstring for how the weights are matched."""
+    import torch
+
+    from gaip_mocap.gaip_blender.engine import Engine
+    from gaip_mocap.gaip_blender.errors import ModelError
+    from gaip_mocap.gaip_blender.model_card import DEFAULT_MODEL
+    from gaip_mocap.models.export import export_onnx, load_checkpoint
+    from gaip_mocap.models.inference_graph import InferenceGraph
+    from gaip_mocap.models.regressor import build_model
+
+    torch.set_num_threads(1)
+    path = Path(model_path) if model_path else DEFAULT_MODEL
+    engine, cfg = None, None
+    if path.is_file():
+        engine = Engine(path, threads=1)
+        training = engine.card.get("training") or {}
+        ckpt = training.get("checkpoint")
+        cfg = (training.get("config") or {}).get("model")
+        if ckpt and (ROOT / ckpt).is_file():
+            graph, _ = load_checkpoint(ROOT / ckpt)
+            diff = _parity(engine, graph)
+            if diff < 1e-3:
+                return engine, graph, f"{path.name} {engine.card.get('version')} and its checkpoint {ckpt} " \
+                                      f"(parity {diff:.1e})"
+            log(f"checkpoint {ckpt} does not reproduce {path.name} (max diff {diff:.2e}): exporting the config")
+        else:
+            log(f"checkpoint of {path.name} not found ({ckpt}): building the torch module from its config")
+    else:
+        log(f"NO SHIPPED MODEL YET ({path} missing): benchmarking an untrained model of "
+            f"models/configs/cpu.json's size")
+    if cfg is None:
+        cfg = json.loads((ROOT / "models" / "configs" / "cpu.json").read_text())["model"]
+    torch.manual_seed(0)
+    graph = InferenceGraph(build_model(cfg)).eval()
+    onnx_path = export_onnx(graph, Path(workdir) / "bench.onnx", lean=True)  # as models.export ships it
+    from gaip_mocap.gaip_blender.model_card import write_card
+    write_card(onnx_path, version="bench-export")
+    engine_b = Engine(onnx_path, threads=1)
+    if engine is not None:
+        engine_b.chunk, engine_b.context, engine_b.batch = engine.chunk, engine.context, engine.batch
+    diff = _parity(engine_b, graph)
+    if diff > 1e-3:
+        raise ModelError(f"bench export does not reproduce its torch module (max diff {diff:.2e})")
+    return engine_b, graph, f"config {cfg} exported in this run (parity {diff:.1e}; untrained weights, same " \
+                            "architecture and width)"
+
+
+def _parity(engine, graph):
+    import torch
+    ori, acc = motion_frames(64)
+    with torch.no_grad():
+        tp, _ = graph(torch.from_numpy(ori[None]), torch.from_numpy(acc[None]))
+    ep, _ = engine.run_windows(ori[None], acc[None])
+    return float(np.abs(tp.numpy() - ep).max())
+
+
+# -- 1, 2: engine vs PyTorch ------------------------------------------------------------------------
+def best_of(fn, reps):
+    best = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def bench_offline(engine, graph, frames, rounds):
+    """Best time of each side over `rounds` alternating rounds (engine twice, PyTorch once a round),
+    so that both sides sample the same stretches of a shared machine's load."""
+    import torch
+    ori, acc = motion_frames(frames)
+    o, a = torch.from_numpy(ori[None]), torch.from_numpy(acc[None])
+    engine.solve_offline(ori[:600], acc[:600])
+    t_engine = t_torch = np.inf
+    with torch.no_grad():
+        graph(o[:, :200], a[:, :200])
+        for _ in range(rounds):
+            t_engine = min(t_engine, best_of(lambda: engine.solve_offline(ori, acc), 2))
+            t_torch = min(t_torch, best_of(lambda: graph(o, a), 1))
+    return frames / t_engine, frames / t_torch
+
+
+def paper_width_fps(frames):
+    """Context only (not in the JSON): PyTorch offline frames/s of the paper's width
+    (models/configs/paper.json, hidden 256, untrained), the design docs/references.md#reference-speed measured."""
+    import torch
+    from gaip_mocap.models.inference_graph import InferenceGraph
+    from gaip_mocap.models.regressor import build_model
+    cfg = json.loads((ROOT / "models" / "configs" / "paper.json").read_text())["model"]
+    graph = InferenceGraph(build_model(cfg)).eval()
+    ori, acc = motion_frames(frames)
+    o, a = torch.from_numpy(ori[None]), torch.from_numpy(acc[None])
+    with torch.no_grad():
+        graph(o[:, :200], a[:, :200])
+        return frames / best_of(lambda: graph(o, a), 1), cfg.get("hidden")
+
+
+def bench_online(engine, graph, frames, ref_frames):
+    import torch
+    from gaip_mocap.gaip_blender import online_protocol as op
+    ori, acc = motion_frames(frames + 100)
+    stream = engine.stream()
+    for t in range(100):  # warm-up, and the window fills
+        stream.push(ori[t], acc[t])
+    lat, cpu = np.empty(frames), np.empty(frames)
+    for k in range(frames):
+        c, t = time.thread_time(), time.perf_counter()
+        stream.push(ori[100 + k], acc[100 + k])
+        lat[k], cpu[k] = time.perf_counter() - t, time.thread_time() - c
+    o, a = torch.from_numpy(ori), torch.from_numpy(acc)
+    ref = np.empty(ref_frames)
+    with torch.no_grad():
+        for k in range(ref_frames + 10):
+            i = 40 + k
+            t = time.perf_counter()
+            graph(o[None, i - op.PAST:i + op.FUTURE + 1], a[None, i - op.PAST:i + op.FUTURE + 1])[0][0, op.OUTPUT_INDEX]
+            if k >= 10:
+                ref[k - 10] = time.perf_counter() - t
+    ms = 1e3
+    return (np.percentile(lat, 50) * ms, np.percentile(lat, 99) * ms,
+            np.percentile(ref, 50) * ms, np.percentile(ref, 99) * ms, np.percentile(cpu, 99) * ms)
+
+
+# -- 3, 4: Blender ---------------------------------------------------------------------------------
+def bench_keys(bpy, ext, frames, ref_frames):
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+    arm = ext.blender.armature
+    scene = bpy.context.scene
+    obj = arm.build_smpl_armature(scene.collection, "BenchKeys", "smpl")
+    amap = arm.ArmatureMap(obj)
+    local = axis_angle_to_matrix(np.random.default_rng(0).normal(scale=0.5, size=(frames, 24, 3)))
+    quats, _ = amap.convert(local)
+    frame_nums = 1 + np.arange(frames, dtype=float)
+    t = time.perf_counter()
+    ext.blender.keyframing.write_pose_action(obj, "bench_keys", quats, frame_nums)
+    keys_per_s = frames * 24 * 4 / (time.perf_counter() - t)
+
+    ref = arm.build_smpl_armature(scene.collection, "BenchKeysRef", "smpl")
+    bones = [ref.pose.bones[n] for n in amap.names]
+    t = time.perf_counter()
+    for f in range(ref_frames):
+        for pb, name in zip(bones, amap.names):
+            pb.rotation_quaternion = quats[name][f]
+            pb.keyframe_insert("rotation_quaternion", frame=f + 1)
+    keys_ref_per_s = ref_frames * 24 * 4 / (time.perf_counter() - t)
+    return keys_per_s, keys_ref_per_s
+
+
+def bench_bake(bpy, ext, engine, workdir, frames):
+    from gaip_mocap.gaip_blender.rotations import matrix_to_quat
+    from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
+    from gaip_mocap.gaip_blender.takefile import TakeWriter, identity_calibration
+    ori, acc = motion_frames(frames)
+    path = Path(workdir) / "ten_minutes.gtake"
+    with TakeWriter(path, 60.0, IMU_NAMES, calibration=identity_calibration(6), fsync_interval=0) as w:
+        w.append_many(np.arange(frames) / 60.0, matrix_to_quat(ori.astype(np.float64)), acc)
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    baking = ext.blender.baking
+    t = time.perf_counter()
+    results, _ = baking.bake_files(bpy.context.scene, [path], engine, "offline", baking.NEW)
+    total = time.perf_counter() - t
+    if not results[0].ok:
+        raise RuntimeError(results[0].error)
+    return total, results[0].timings
+
+
+def load_average():
+    try:
+        import os
+        return ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    except (OSError, AttributeError):
+        return "n/a"
+
+
+# -- report ----------------------------------------------------------------------------------------
+def line(label, value, unit, ref, ref_label, higher_is_better=True, target=None):
+    ratio = value / ref if higher_is_better else ref / value
+    tgt = f"  [target {target}]" if target else ""
+    return f"{label:<34} {value:>12,.2f} {unit:<9} vs {ref_label} {ref:>12,.2f}  -> {ratio:6.1f}x{tgt}"
+
+
+def run(args):
+    from ..bpy_process import import_bpy, load_extension
+    bpy = import_bpy()  # before torch: both bring native libraries, Blender's first
+    ext = load_extension()
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    quick = args.quick
+    log = lambda msg: print(f"[bench] {msg}", flush=True)  # noqa: E731
+    with tempfile.TemporaryDirectory(prefix="gaip-bench-") as tmp:
+        log(f"load average before: {load_average()} (figures on a shared machine vary with it)")
+        engine, graph, note = load_sides(args.model, tmp, log)
+        log(f"weights: {note}")
+        log(f"engine: onnxruntime 1 thread, chunk {engine.chunk} + context {engine.context}, batch {engine.batch}")
+        off, off_ref = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 4)
+        paper = None if quick else paper_width_fps(3600)
+        p50, p99, ref50, ref99, cpu99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
+        keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
+        bake_frames = 3600 if quick else 36000
+        bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
+    res = {"offline_fps": off, "offline_ref_fps": off_ref, "online_p50_ms": p50, "online_p99_ms": p99,
+           "online_ref_p99_ms": ref99, "keys_per_s": keys, "keys_ref_per_s": keys_ref,
+           "bake_10min_s": bake_s if not quick else bake_s * 36000 / bake_frames}
+    print()
+    print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
+    if paper is not None:
+        print(line(f"   (context) vs paper width h{paper[1]}", off, "", paper[0], "PyTorch"))
+    print(line("2. online p50, ms/frame", p50, "", ref50, "PyTorch", higher_is_better=False))
+    print(line("   online p99, ms/frame", p99, "", ref99, "PyTorch", higher_is_better=False,
+               target=f"<= {TARGETS['online_p99_ms']:g} ms"))
+    print(f"{'   (context) online p99 CPU time':<34} {cpu99:>12,.2f} ms/frame: this thread's CPU time, i.e. "
+          f"without the waits for a core (load average {load_average()})")
+    print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))
+    extrap = " (extrapolated from 1 min, --quick)" if quick else ""
+    print(f"{'4. 10-minute take baked, s':<34} {res['bake_10min_s']:>12,.2f}{extrap}  (import {parts['import']:.2f}, "
+          f"infer {parts['solve']:.2f}, key {parts['key']:.2f}; rest: armature, scene)  "
+          f"[target <= {TARGETS['bake_10min_s']:g} s]")
+    misses = []
+    if p99 > TARGETS["online_p99_ms"]:
+        misses.append(f"online p99 {p99:.2f} ms > {TARGETS['online_p99_ms']:g} ms")
+    if off / off_ref < TARGETS["offline_ratio"]:
+        misses.append(f"offline {off / off_ref:.1f}x < {TARGETS['offline_ratio']:g}x PyTorch")
+    if res["bake_10min_s"] > TARGETS["bake_10min_s"]:
+        misses.append(f"10-minute bake {res['bake_10min_s']:.1f} s > {TARGETS['bake_10min_s']:g} s")
+    print("targets: " + ("all met" if not misses else "MISSED: " + "; ".join(misses)))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({k: float(v) for k, v in res.items()}, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,166 @@
+"""Score a model on mocap files (IMUs synthesised on the fly) or on IMU files that carry ground truth.
+
+  python -m gaip_blender evaluate --model MODEL.onnx --source PATH... [--skeleton-map JSON]
+         [--mode offline|online] [--noise SPEC] [--seed N] [--json OUT] [--smpl-model SMPL.npz]
+
+A source is a mocap file or folder (any format mocap_data.motion reads; six IMUs are synthesised
+with mocap_data.imu_synth, with the sensor realism of --noise: none, light, realistic, or
+key=value,... as for `synth`), or an IMU file with ground truth (a .gtake written by `synth`, a DIP-IMU
+.pkl). Folders are searched for both. Offline runs each whole sequence through the bidirectional
+graph; online uses the exact live protocol (20 past + current + 5 future frames, output at index 20;
+gaip_blender.online_protocol). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
+100 m/s^3; mesh error only with --smpl-model, your own SMPL .npz, else null). Per-sequence means, then the mean
+and std over sequences. A file that fails is reported and skipped; the exit status is then 1.
+"""
+import json
+import sys
+import zlib
+from pathlib import Path
+
+from gaip_mocap.gaip_blender.errors import GaipError, InputError
+
+IMU_GT_SUFFIXES = (".gtake", ".pkl")
+
+
+def add_arguments(parser):
+    parser.add_argument("--model", required=True, type=Path, help="the .onnx model (its card beside it)")
+    parser.add_argument("--card", type=Path, default=None, help="model card (default: MODEL with .json)")
+    parser.add_argument("--source", required=True, nargs="+", type=Path, metavar="PATH",
+                        help="mocap file/folder or IMU file with ground truth")
+    parser.add_argument("--skeleton-map", type=Path, default=None, help="JSON joint map for an unknown BVH rig")
+    parser.add_argument("--mode", choices=("offline", "online"), default="offline")
+    parser.add_argument("--noise", default="none", help="sensor realism for synthesised IMUs (see synth)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor realism (default 0)")
+    parser.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
+    parser.add_argument("--smpl-model", type=Path, default=None,
+                        help="your SMPL model (.npz) for the mesh error; without it mesh_cm is null")
+    parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+
+
+def _motion_api():
+    try:
+        from gaip_mocap.mocap_data.motion import iter_motion_files, load_smpl_motion
+    except ImportError as exc:
+        return None, None, exc
+    return iter_motion_files, load_smpl_motion, None
+
+
+def collect(sources):
+    """[(path, kind)] with kind 'imu' (IMU file with ground truth) or 'motion'."""
+    iter_motion_files, _, missing = _motion_api()
+    out = []
+    for src in sources:
+        if src.is_dir():
+            found = [(p, "imu") for p in sorted(src.rglob("*")) if p.suffix.lower() in IMU_GT_SUFFIXES]
+            if iter_motion_files is not None:
+                found += [(Path(p), "motion") for p in sorted(iter_motion_files(src))]
+            if not found:
+                raise InputError("no takes or supported mocap files in this folder", path=src)
+            out += found
+        elif src.is_file():
+            out.append((src, "imu" if src.suffix.lower() in IMU_GT_SUFFIXES else "motion"))
+        else:
+            raise InputError("no such file or folder", path=src)
+    if missing is not None and any(kind == "motion" for _, kind in out):
+        raise GaipError(f"mocap sources need the mocap readers (mocap_data.motion), not available: {missing}")
+    return out
+
+
+def load_sequence(path, kind, args, realism, fps):
+    """-> (name, ori, acc, valid or None, gt_pose)."""
+    if kind == "imu":
+        from gaip_mocap.gaip_blender.importers import load_imu_file
+
+        rec = load_imu_file(path)
+        if rec.gt_pose is None:
+            raise InputError("the file carries no ground-truth pose to score against", path=path)
+        _check_fps(rec.fps, fps, path)
+        return rec.name, rec.require_calibrated(), rec.acc, rec.valid, rec.gt_pose
+    from gaip_mocap.mocap_data.imu_synth import synthesize
+
+    _, load_smpl_motion, _ = _motion_api()
+    motion = load_smpl_motion(path, skeleton_map=args.skeleton_map, fps=fps)
+    seed = (args.seed * 1_000_003 + zlib.crc32(path.name.encode())) % 2 ** 32  # same rule as `synth`
+    ori, acc = synthesize(motion, rng=seed, realism=realism)
+    return getattr(motion, "name", "") or path.stem, ori, acc, None, motion.local_rots
+
+
+def _check_fps(have, want, path):
+    if abs(have - want) > 0.01 * want:
+        raise InputError(f"recorded at {have:g} fps but the model expects {want:g} fps", path=path, field="fps")
+
+
+def evaluate(engine, items, args, realism, log=print):
+    from gaip_mocap.mocap_data import metrics as M
+
+    per_seq, failures = [], []
+    for i, (path, kind) in enumerate(items, 1):
+        try:
+            name, ori, acc, valid, gt = load_sequence(path, kind, args, realism, engine.fps)
+            sol = engine.solve(ori, acc, valid, mode=args.mode, source=path)
+            m = M.sequence_metrics(sol.pose, gt, fps=engine.fps, smpl_model=args.smpl_model)
+            entry = {"name": name, "source": str(path), "frames": int(len(gt)),
+                     "filled_samples": int(sol.filled.sum()), **m}
+            per_seq.append(entry)
+            log(f"[{i}/{len(items)}] {path}: {len(gt)} frames")
+        except GaipError as exc:
+            failures.append({"source": str(path), "error": str(exc)})
+            print(f"[{i}/{len(items)}] error: {exc}", file=sys.stderr, flush=True)
+    return per_seq, failures
+
+
+def result_json(model, mode, per_seq):
+    from gaip_mocap.mocap_data.metrics import aggregate
+
+    return {"model": str(model), "mode": mode, "sequences": len(per_seq),
+            "frames": int(sum(s["frames"] for s in per_seq)), "metrics": aggregate(per_seq),
+            "per_sequence": per_seq}
+
+
+def format_table(result):
+    cols = (("sip_deg", "SIP err (deg)"), ("ang_deg", "Ang err (deg)"), ("pos_cm", "Pos err (cm)"),
+            ("jitter", "Jitter (100m/s^3)"), ("mesh_cm", "Mesh err (cm)"))
+    width = max([len("sequence")] + [len(s["name"]) for s in result["per_sequence"]] + [len("mean ± std")])
+    head = f"{'sequence':<{width}}  {'frames':>7}  " + "  ".join(f"{t:>17}" for _, t in cols)
+    lines = [head, "-" * len(head)]
+
+    def cell(v):
+        return f"{'n/a':>17}" if v is None else f"{v:>17.2f}"
+
+    for s in result["per_sequence"]:
+        lines.append(f"{s['name']:<{width}}  {s['frames']:>7}  " + "  ".join(cell(s[k]) for k, _ in cols))
+    lines.append("-" * len(head))
+    agg = result["metrics"]
+    lines.append(f"{'mean ± std':<{width}}  {result['frames']:>7}  " + "  ".join(
+        f"{'n/a':>17}" if agg[k] is None else f"{agg[k]['mean']:>9.2f} ± {agg[k]['std']:<5.2f}" for k, _ in cols))
+    note = "; mesh error needs --smpl-model (n/a)" if agg["mesh_cm"] is None else ""
+    lines.append(f"model {result['model']}, mode {result['mode']}, {result['sequences']} sequences{note}")
+    return "\n".join(lines)
+
+
+def run(args):
+    from gaip_mocap.gaip_blender.engine import Engine
+    from gaip_mocap.mocap_data.imu_realism import Realism
+
+    if args.smpl_model is not None:
+        from gaip_mocap.mocap_data.smpl_mesh import load_smpl_model
+
+        args.smpl_model = load_smpl_model(args.smpl_model)  # read once, checked before any work
+    if args.skeleton_map is not None and not args.skeleton_map.is_file():
+        raise InputError("skeleton map not found", path=args.skeleton_map)
+    realism = Realism.parse(args.noise)
+    engine = Engine(args.model, args.card, threads=args.threads)  # verified before any work
+    items = collect(args.source)
+    per_seq, failures = evaluate(engine, items, args, realism)
+    if not per_seq:
+        raise GaipError(f"no sequence could be evaluated ({len(failures)} failed)")
+    result = result_json(args.model, args.mode, per_seq)
+    print(format_table(result))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+        print(f"wrote {args.json}")
+    if failures:
+        print(f"{len(failures)} of {len(items)} sources failed", file=sys.stderr)
+        return 1
+    return 0

@@ -1,6 +1,0 @@
-"""DeepMimic JSON clips: not supported yet."""
-from ..errors import InputError
-
-
-def read_deepmimic(path):
-    raise InputError("DeepMimic JSON clips are not supported yet", path=path)

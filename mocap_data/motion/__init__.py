@@ -1,0 +1,104 @@
+"""Mocap readers and retargeting to SMPL (numpy only).
+
+    motion = load_smpl_motion("clip.bvh")          # SmplMotion at 60 fps in SMPL's frame
+    for path in iter_motion_files("../shared/data/mocap"): ...
+
+Formats: BVH, ASF/AMC, the cmu-expmap CSV (+ skeleton.json), DeepMimic JSON (low fidelity).
+"""
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gaip_mocap.gaip_blender.errors import InputError
+from .asfamc import find_asf, read_amc, read_asf
+from .bvh import read_bvh
+from .clipinfo import ClipInfo, clip_info
+from .expmap import read_expmap
+from .framerate import true_fps
+from .maps import SkeletonMap, builtin_maps, load_map
+from .resample import resample
+from .retarget import retarget
+from .detect import detect_map
+
+__all__ = ["SmplMotion", "load_smpl_motion", "iter_motion_files", "read_source", "clip_info", "ClipInfo",
+           "SkeletonMap", "load_map", "builtin_maps", "detect_map", "retarget"]
+
+
+@dataclass
+class SmplMotion:
+    local_rots: np.ndarray  # (T,24,3,3) float64 SMPL local rotations, SMPL frame (+y up, +z forward)
+    trans: np.ndarray       # (T,3) metres; pelvis world position = REST_OFFSETS[0] + trans
+    fps: float
+    name: str
+    source: str
+    subject: str
+    licence: str
+    path: str = ""
+    source_fps: float = 0.0       # the clip's true frame rate before resampling
+    skeleton_map: str = ""        # name of the map used
+    reference: str = ""           # how the rest pose was found: "zero", "frame N" or "synthesized"
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def num_frames(self):
+        return self.local_rots.shape[0]
+
+
+def read_source(path):
+    """Read any supported mocap file into a SourceMotion (file units, header frame rate)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such file", path=path)
+    ext = path.suffix.lower()
+    if ext == ".bvh":
+        return read_bvh(path)
+    if ext == ".amc":
+        return read_amc(path, read_asf(find_asf(path)))
+    if ext in (".txt", ".csv", ".json"):
+        with open(path, "rb") as fh:
+            head = fh.read(64).lstrip()
+        if head.startswith(b"{"):
+            from .deepmimic import read_deepmimic
+            return read_deepmimic(path)
+        return read_expmap(path)
+    raise InputError(f"unsupported file type {ext!r} (expected .bvh, .amc, expmap .txt or DeepMimic .txt)",
+                     path=path)
+
+
+def load_smpl_motion(path, skeleton_map=None, fps=60.0):
+    """Read, retarget to SMPL and resample to `fps` (slerp / linear). Raises InputError."""
+    src = read_source(path)
+    src.fps = true_fps(path, src.fps)
+    smap = load_map(skeleton_map) if skeleton_map is not None else detect_map(src.names, path, src.parents)
+    res = retarget(src, smap)
+    local, trans = resample(res.local_rots, res.trans, src.fps, fps)
+    info = clip_info(path)
+    return SmplMotion(local_rots=local, trans=trans, fps=float(fps), name=info.name, source=info.source,
+                      subject=info.subject, licence=info.licence, path=str(path), source_fps=src.fps,
+                      skeleton_map=smap.name, reference=res.reference,
+                      extra={"axes": res.axes, "units_to_m": res.units_to_m, "stride_scale": res.stride_scale})
+
+
+_SKIP = ("cmu-daz/standard.bvh",)  # the source's rest skeleton, not a take
+
+
+def iter_motion_files(root):
+    """Supported motion files under root (sorted): .bvh, .amc, and the expmap .txt files below a
+    skeleton.json. DeepMimic clips are not listed (not supported)."""
+    root = Path(root)
+    if root.is_file():
+        yield root
+        return
+    expmap_roots = [p.parent for p in root.rglob("skeleton.json")]
+    for p in sorted(root.rglob("*")):
+        if not p.is_file():
+            continue
+        if any(p.as_posix().endswith(s) for s in _SKIP):
+            continue
+        ext = p.suffix.lower()
+        if ext in (".bvh", ".amc"):
+            yield p
+        elif ext == ".txt":
+            if any(r in p.parents for r in expmap_roots):
+                yield p
