@@ -24,9 +24,15 @@ def _properties():
     return [p for m in operators.MODULES + ui.MODULES for p in getattr(m, "PROPERTIES", ())]
 
 
+def _handlers():
+    from . import operators
+    # [(bpy.app.handlers list name, function)] from each module's HANDLERS, e.g. load_post
+    return [h for m in operators.MODULES for h in getattr(m, "HANDLERS", ())]
+
+
 def register():
     import bpy
-    done, appended, props = [], [], []
+    done, appended, props, hooked = [], [], [], []
     try:
         for cls in _classes():
             bpy.utils.register_class(cls)
@@ -37,7 +43,13 @@ def register():
         for menu, draw in _menus():
             getattr(bpy.types, menu).append(draw)
             appended.append((menu, draw))
+        for name, fn in _handlers():
+            if fn not in getattr(bpy.app.handlers, name):
+                getattr(bpy.app.handlers, name).append(fn)
+                hooked.append((name, fn))
     except Exception:
+        for name, fn in reversed(hooked):
+            getattr(bpy.app.handlers, name).remove(fn)
         for owner, attr in reversed(props):
             delattr(getattr(bpy.types, owner), attr)
         for menu, draw in reversed(appended):  # leave Blender as it was, so enabling again can work
@@ -49,6 +61,9 @@ def register():
 
 def unregister():
     import bpy
+    for name, fn in reversed(_handlers()):
+        if fn in getattr(bpy.app.handlers, name):
+            getattr(bpy.app.handlers, name).remove(fn)
     for menu, draw in reversed(_menus()):
         getattr(bpy.types, menu).remove(draw)  # removing an entry that is not there is a no-op
     for owner, attr, _ in reversed(_properties()):

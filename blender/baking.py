@@ -16,7 +16,7 @@ import bpy
 import numpy as np
 
 from ..gaip_blender.errors import GaipError, InputError
-from ..gaip_blender.importers import is_imu_file
+from ..gaip_blender.importers import formats, is_imu_file
 from ..gaip_blender.take_solve import MAX_NAME, solve_take, take_name
 from .armature import ArmatureMap, build_smpl_armature
 from .export_take import export_bvh
@@ -219,7 +219,7 @@ def imu_files_in(folder, recursive=True):
     it = folder.rglob("*") if recursive else folder.iterdir()
     found = sorted(p for p in it if p.is_file() and is_imu_file(p))
     if not found:
-        raise InputError("no IMU files (.gtake, .pkl, .mvnx, .csv) in this folder", path=folder)
+        raise InputError(f"no IMU files ({formats.listing()}) in this folder", path=folder)
     return found
 
 
@@ -229,8 +229,9 @@ def summary_lines(results):
     for r in results:
         if r.ok:
             extra = (f", {r.filled} samples held" if r.filled else "") + (f", BVH {r.bvh}" if r.bvh else "")
+            notes = "".join(f"; {n}" for n in r.notes)  # damage, gaps, invalid samples: never silent
             lines.append(f"ok      {r.path} -> Action {r.action!r} on {r.armature!r}: {r.frames} frames at "
-                         f"{r.fps:g} fps{extra} ({r.seconds:.2f} s)")
+                         f"{r.fps:g} fps{extra} ({r.seconds:.2f} s){notes}")
         else:
             lines.append(f"FAILED  {r.error or r.bvh_error}")
     failed = sum(not r.ok for r in results)

@@ -439,9 +439,10 @@ def hipnuc_seed():
     out = b""
     for k in range(4):
         nodes = [(n, _rng_rot(rng, 1)[0], rng.normal(size=3) + [0, 0, 9.8]) for n in range(6 + k % 3)]
-        out += hipnuc.encode_nodes(nodes)
-    # a frame whose payload ends in a record this decoder does not know
-    return out + hipnuc.encode_frame(hipnuc.encode_nodes([(7, [1, 0, 0, 0], [0, 0, 9.8])])[6:] + b"\x91\x01\x02")
+        out += hipnuc.encode_nodes(nodes, "legacy" if k == 3 else "0x62")  # both vendor layouts
+    one = hipnuc.encode_nodes([(7, [1, 0, 0, 0], [0, 0, 9.8])])[6:]
+    # a tag the vendor's decoder skips, then a known one cut short
+    return out + hipnuc.encode_frame(one + b"\x99\x01\x02") + hipnuc.encode_frame(one + b"\x91\x01\x02")
 
 
 def fix_hipnuc_crcs(data):

@@ -45,7 +45,6 @@ def generate_takes(folder, n, frames, seed=0):
 
 
 def batch_bake_soak(n=200, frames=300, model=None, drop_actions=False, out=None, progress=print):
-    from .commands.bake import save_blend
     from .bpy_process import import_bpy, load_extension
 
     bpy = import_bpy()
@@ -87,7 +86,8 @@ def batch_bake_soak(n=200, frames=300, model=None, drop_actions=False, out=None,
     blend = Path(out) if out else folder / "batch.blend"
     t2 = time.perf_counter()
     if baked and not drop_actions:
-        save_blend(bpy, blend)
+        from gaip_mocap.blender.blend_file import Synced, save_merged
+        save_merged(blend, Synced(), scene)
     t_save = time.perf_counter() - t2
     arr = np.array(samples, float)
     warm = max(1, n // 10)

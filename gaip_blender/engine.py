@@ -12,15 +12,21 @@ the whole-take result (the trained GRUs remember ~100 frames; `python -m devtool
 Online: the protocol in online_protocol (26-frame window, output at index 20), either over a whole take
 (`solve_online`, windows batched) or live (`stream()`, one session.run per pushed frame).
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.
+Root translation: when the model card names a translation graph (gaip_blender.translation), each pose
+window's `joints` go through it in the same windows (offline the same chunks, online the same 26-frame
+window), and gaip_blender.root_motion fuses its contacts and velocity into `Solution.trans`; otherwise
+`trans` is None and `translation_note` says why.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import online_protocol as op
+from . import root_motion
 from .errors import InputError
-from .model_card import verify_model
+from .model_card import DEFAULT_MODEL, default_card_path, verify_model
 from .sample_fill import SampleHolder, fill_invalid
+from .translation import find_translation
 
 DEFAULT_CHUNK = 2048
 DEFAULT_CONTEXT = 128
@@ -33,6 +39,8 @@ class Solution:
     pose: np.ndarray  # (T,24,3,3) float32 SMPL local rotations
     joints: object  # (T,24,3) float32 root-relative positions, or None if the graph has no such output
     filled: np.ndarray  # (T,6) bool: samples replaced by the invalid-sample rule
+    trans: object = None  # (T,3) float64 SMPL root translation (pelvis = REST_OFFSETS[0] + trans), or None
+    contact: object = None  # (T,2) float32 foot contact probabilities (left, right), or None
 
 
 def chunk_plan(num_frames, chunk, context):
@@ -52,7 +60,10 @@ def chunk_plan(num_frames, chunk, context):
 
 
 class Engine:
-    def __init__(self, model_path=None, card_path=None, threads=1, chunk=None, context=None, batch=None):
+    def __init__(self, model_path=None, card_path=None, threads=1, chunk=None, context=None, batch=None,
+                 translation=True):
+        """translation: True = the translation graph the card names (none named: in place, see
+        translation_note), False = none, or the path of a translation .onnx to use instead."""
         self.card, self.session = verify_model(model_path, card_path, threads)
         tuning = self.card.get("inference") or {}
         self.chunk = int(chunk or tuning.get("chunk", DEFAULT_CHUNK))
@@ -63,6 +74,12 @@ class Engine:
         self.fps = float(self.card.get("fps", 60))
         outputs = [o.name for o in self.session.get_outputs()]
         self.output_names = ["pose"] + (["joints"] if "joints" in outputs else [])
+        self.translation, self.translation_note = None, "translation off"
+        if translation:
+            card_file = card_path or default_card_path(model_path or DEFAULT_MODEL)
+            self.translation, self.translation_note = find_translation(
+                self.card, card_file, len(self.output_names) > 1, threads,
+                None if translation is True else translation)
 
     # -- raw graph calls -------------------------------------------------------------------------
     def run_windows(self, ori, acc):
@@ -71,25 +88,27 @@ class Engine:
         return out[0], (out[1] if len(out) > 1 else None)
 
     # -- whole takes -----------------------------------------------------------------------------
-    def solve(self, ori, acc, valid=None, mode="offline", source=None):
-        """source: file name for error messages."""
+    def solve(self, ori, acc, valid=None, mode="offline", source=None, translation=True, floor=False):
+        """source: file name for error messages. translation=False skips the root translation (trans
+        None); floor=True keeps the feet at or above the rest pose's floor (root_motion)."""
         ori, acc, filled = self._prepare(ori, acc, valid, source)
-        if mode == "offline":
-            pose, joints = self._offline(ori, acc)
-        elif mode == "online":
-            pose, joints = self._online(ori, acc)
-        else:
+        tm = self.translation if translation else None
+        if mode not in ("offline", "online"):
             raise ValueError(f"mode must be 'offline' or 'online', not {mode!r}")
-        return Solution(pose, joints, filled)
+        pose, joints, contact, velocity = (self._offline if mode == "offline" else self._online)(ori, acc, tm)
+        trans = None
+        if tm is not None:
+            trans = root_motion.take_translation(contact, velocity, joints, self.fps, floor, tm.low, tm.high)
+        return Solution(pose, joints, filled, trans, contact)
 
     def solve_offline(self, ori, acc, valid=None):
-        return self.solve(ori, acc, valid, "offline").pose
+        return self.solve(ori, acc, valid, "offline", translation=False).pose
 
     def solve_online(self, ori, acc, valid=None):
-        return self.solve(ori, acc, valid, "online").pose
+        return self.solve(ori, acc, valid, "online", translation=False).pose
 
-    def stream(self):
-        return OnlineStream(self)
+    def stream(self, translation=True, floor=False):
+        return OnlineStream(self, translation, floor)
 
     def _prepare(self, ori, acc, valid, source=None):
         ori = np.asarray(ori)
@@ -105,28 +124,46 @@ class Engine:
         joints = np.empty((num, 24, 3), np.float32) if len(self.output_names) > 1 else None
         return pose, joints
 
-    def _offline(self, ori, acc):
+    def _alloc_translation(self, num, tm):
+        if tm is None:
+            return None, None
+        return np.empty((num, 2), np.float32), np.empty((num, 3), np.float32)
+
+    def _offline(self, ori, acc, tm=None):
+        """-> pose, joints, contact, velocity (the last two None without a translation model tm)."""
         num = ori.shape[0]
         plan = chunk_plan(num, self.chunk, self.context)
         if len(plan) == 1:
             pose, joints = self.run_windows(ori[None], acc[None])
-            return pose[0], (joints[0] if joints is not None else None)
+            contact = velocity = None
+            if tm is not None:
+                contact, velocity = tm.run(ori[None], acc[None], joints)
+                contact, velocity = contact[0], velocity[0]
+            return pose[0], (joints[0] if joints is not None else None), contact, velocity
         width = plan[0][2] - plan[0][1] + 2 * self.context
         pose, joints = self._alloc(num)
+        contact, velocity = self._alloc_translation(num, tm)
         offsets = np.arange(width)
         for b in range(0, len(plan), self.batch):
             group = plan[b:b + self.batch]
             idx = np.array([s for s, _, _ in group])[:, None] + offsets[None, :]
             p, j = self.run_windows(ori[idx], acc[idx])
+            c = v = None
+            if tm is not None:
+                c, v = tm.run(ori[idx], acc[idx], j)
             for k, (start, c0, c1) in enumerate(group):
                 pose[c0:c1] = p[k, c0 - start:c1 - start]
                 if joints is not None:
                     joints[c0:c1] = j[k, c0 - start:c1 - start]
-        return pose, joints
+                if c is not None:
+                    contact[c0:c1] = c[k, c0 - start:c1 - start]
+                    velocity[c0:c1] = v[k, c0 - start:c1 - start]
+        return pose, joints, contact, velocity
 
-    def _online(self, ori, acc):
+    def _online(self, ori, acc, tm=None):
         num = ori.shape[0]
         pose, joints = self._alloc(num)
+        contact, velocity = self._alloc_translation(num, tm)
         for start in range(0, num, ONLINE_BATCH):
             stop = min(start + ONLINE_BATCH, num)
             idx = op.all_window_indices(num, start, stop)
@@ -134,7 +171,11 @@ class Engine:
             pose[start:stop] = p[:, op.OUTPUT_INDEX]
             if joints is not None:
                 joints[start:stop] = j[:, op.OUTPUT_INDEX]
-        return pose, joints
+            if tm is not None:
+                c, v = tm.run(ori[idx], acc[idx], j)
+                contact[start:stop] = c[:, op.OUTPUT_INDEX]
+                velocity[start:stop] = v[:, op.OUTPUT_INDEX]
+        return pose, joints, contact, velocity
 
 
 class OnlineStream:
@@ -144,8 +185,11 @@ class OnlineStream:
     the current window is always one contiguous slice, handed to onnxruntime without copying.
     """
 
-    def __init__(self, engine):
+    def __init__(self, engine, translation=True, floor=False):
         self.engine = engine
+        self.translation = engine.translation if translation else None
+        tm = self.translation
+        self.tracker = None if tm is None else root_motion.RootTracker(engine.fps, floor, tm.low, tm.high)
         self.holder = SampleHolder()
         w = op.WINDOW
         self._ori = np.zeros((1, 2 * w, 6, 3, 3), np.float32)
@@ -156,6 +200,8 @@ class OnlineStream:
         self.filled = self.holder.filled  # (6,) sensors held in the last pushed frame
         self.last_frame = None  # index of the frame (counting every push() call) of the last pose returned
         self.last_joints = None
+        self.last_trans = None  # (3,) root translation of the last pose returned (None without translation)
+        self.last_contact = None  # (2,) its foot contact probabilities
 
     def _write(self, ori, acc):
         w = op.WINDOW
@@ -171,9 +217,14 @@ class OnlineStream:
 
     def _evaluate(self):
         start = self._pos + 1  # oldest frame of the window
-        pose, joints = self.engine.run_windows(self._ori[:, start:start + op.WINDOW],
-                                               self._acc[:, start:start + op.WINDOW])
+        ori = self._ori[:, start:start + op.WINDOW]
+        acc = self._acc[:, start:start + op.WINDOW]
+        pose, joints = self.engine.run_windows(ori, acc)
         self.last_joints = joints[0, op.OUTPUT_INDEX] if joints is not None else None
+        if self.tracker is not None:
+            c, v = self.translation.run(ori, acc, joints)
+            self.last_contact = c[0, op.OUTPUT_INDEX]
+            self.last_trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], self.last_joints)
         return pose[0, op.OUTPUT_INDEX]
 
     def push(self, ori_t, acc_t, valid_t=None):
@@ -208,4 +259,6 @@ class OnlineStream:
         self.skipped = 0
         self.holder = SampleHolder()
         self.filled = self.holder.filled
+        if self.tracker is not None:
+            self.tracker.reset()
         return out

@@ -18,6 +18,9 @@ DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "gaip.onnx"
 CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32", (None, None, 6, 3))}
 CONTRACT_OUTPUTS = {"pose": ("float32", (None, None, 24, 3, 3)), "joints": ("float32", (None, None, 24, 3))}
 REQUIRED_OUTPUTS = ("pose",)
+# A contract: (inputs, outputs, required outputs); the pose graph's is the default, the translation
+# graph has its own (gaip_blender.translation.CONTRACT).
+POSE_CONTRACT = (CONTRACT_INPUTS, CONTRACT_OUTPUTS, REQUIRED_OUTPUTS)
 _REQUIRED_KEYS = ("card_version", "version", "sha256", "inputs", "outputs")
 
 _ORT_TYPES = {"tensor(float)": "float32", "tensor(double)": "float64", "tensor(float16)": "float16"}
@@ -76,10 +79,11 @@ def _shape_matches(actual, expected):
     return all((a == e) if isinstance(e, int) else not isinstance(a, int) for a, e in zip(actual, expected))
 
 
-def check_spec(spec, card, where):
+def check_spec(spec, card, where, contract=POSE_CONTRACT):
     problems = []
-    for kind, contract, required in (("inputs", CONTRACT_INPUTS, tuple(CONTRACT_INPUTS)),
-                                     ("outputs", CONTRACT_OUTPUTS, REQUIRED_OUTPUTS)):
+    inputs, outputs, required_outputs = contract
+    for kind, contract, required in (("inputs", inputs, tuple(inputs)),
+                                     ("outputs", outputs, required_outputs)):
         graph = spec[kind]
         carded = card.get(kind) or {}
         if set(graph) != set(carded):
@@ -117,8 +121,9 @@ def open_session(model_path, threads=1):
         raise ModelError(f"model {model_path} could not be opened by onnxruntime ({exc}). {_FIX}") from None
 
 
-def verify_model(model_path=None, card_path=None, threads=1):
-    """Check a model against its card; returns (card, session). Raises ModelError."""
+def verify_model(model_path=None, card_path=None, threads=1, contract=POSE_CONTRACT):
+    """Check a model against its card and `contract` (default: the pose graph's); returns (card,
+    session). Raises ModelError."""
     model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL
     card_path = Path(card_path) if card_path is not None else default_card_path(model_path)
     if not model_path.is_file():
@@ -129,7 +134,7 @@ def verify_model(model_path=None, card_path=None, threads=1):
         raise ModelError(f"model {model_path} has sha256 {digest[:12]}..., but its card {card_path} says "
                          f"{str(card['sha256'])[:12]}...: the file is corrupt or belongs to another card. {_FIX}")
     session = open_session(model_path, threads)
-    check_spec(graph_spec(session), card, f"model {model_path} and its card {card_path}")
+    check_spec(graph_spec(session), card, f"model {model_path} and its card {card_path}", contract)
     return card, session
 
 

@@ -398,6 +398,8 @@ def _read_header(buf, path):
         raise InputError(f"bad record layout: {exc}", path=path, field="record_fields") from None
     S = len(header["sensor_labels"])
     need = {"tag": (), "seq": (), "t": (), "quat": (S, 4), "acc": (S, 3), "valid": (S,), "crc": ()}
+    if header.get("ground_truth") and "gt_pose" in dt.names:
+        need.update(gt_pose=(24, 3, 3), gt_trans=(3,))  # found by fuzzing: gt_pose without gt_trans
     for name, shape in need.items():
         if name not in dt.names or dt[name].shape != shape:
             raise InputError(f"record layout lacks {name} {shape}", path=path, field="record_fields")

@@ -7,6 +7,7 @@ import bpy
 from bpy_extras.io_utils import ImportHelper
 
 from ..gaip_blender.errors import GaipError
+from ..gaip_blender.importers import formats
 from ..blender import baking
 from ..blender.armature import SCHEME_ITEMS, select_only
 
@@ -55,6 +56,9 @@ def run_bake(op, context, paths, bvh_dir=None):
     failed = [r for r in results if not r.ok]
     for r in failed:
         op.report({'WARNING'}, r.error or r.bvh_error)
+    for r in results:
+        if r.ok and r.notes:  # dropped records, gaps, invalid samples: the user must see them
+            op.report({'WARNING'}, f"{r.name}: " + "; ".join(r.notes))
     if obj is not None and any(not r.error for r in results):
         select_only(context, obj)
         context.scene.frame_set(context.scene.frame_start)
@@ -89,7 +93,7 @@ class GAIP_OT_import_imu_take(BakeSettings, bpy.types.Operator, ImportHelper):
     bl_label = "Import IMU take (GAIP)"
     bl_options = {'REGISTER', 'UNDO'}
 
-    filter_glob: bpy.props.StringProperty(default="*.gtake;*.pkl;*.mvnx;*.csv", options={'HIDDEN'})
+    filter_glob: bpy.props.StringProperty(default=formats.file_glob(), options={'HIDDEN'})
     files: bpy.props.CollectionProperty(type=bpy.types.OperatorFileListElement,
                                         options={'HIDDEN', 'SKIP_SAVE'})
     directory: bpy.props.StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE'})

@@ -10,14 +10,16 @@ existing --out file is always added to, and a take baked again replaces its Acti
 exports every baked take with Blender's own BVH exporter, --fbx-dir with its FBX exporter
 (armature + its meshes, the take's Action baked). A file that fails is reported and skipped;
 a summary ends the run and the exit status is 1 if any file failed. The .blend is written atomically
-(temporary file, then rename) and not at all when no file could be baked.
+(temporary file, then rename) and not at all when no file could be baked. Bakes into one --out take
+turns through a lock file beside it (<out>.lock), and each keeps the Actions other bakes saved there
+meanwhile (blender/blend_file.py).
 """
-import os
 import sys
 import time
 from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.importers import formats
 
 
 def add_arguments(parser):
@@ -34,6 +36,9 @@ def add_arguments(parser):
     parser.add_argument("--scheme", choices=("smpl", "smplx", "fbx"), default="smpl",
                         help="bone names of a new armature (default smpl)")
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    parser.add_argument("--lock-timeout", type=float, default=120.0, metavar="SECONDS",
+                        help="how long to wait for other writers of --out (default 120); after that the baked "
+                             "takes are saved beside it and the run fails, naming that file")
 
 
 def expand_inputs(inputs, is_imu_file):
@@ -44,23 +49,10 @@ def expand_inputs(inputs, is_imu_file):
         if p.is_dir():
             found = sorted(q for q in p.rglob("*") if q.is_file() and is_imu_file(q))
             if not found:
-                raise InputError("no IMU files (.gtake, .pkl, .mvnx, .csv) in this folder", path=p)
+                raise InputError(f"no IMU files ({formats.listing()}) in this folder", path=p)
             out += found
         else:
             out.append(p)
-    return out
-
-
-def save_blend(bpy, out):
-    out = out.resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp-{os.getpid()}.blend")
-    try:
-        bpy.ops.wm.save_as_mainfile(filepath=str(tmp), compress=True, copy=True)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return out
 
 
@@ -88,16 +80,17 @@ def run(args):
     from ..bpy_process import import_bpy, load_extension
     bpy = import_bpy()
     ext = load_extension()
+    from gaip_mocap.blender import blend_file
     baking = ext.blender.baking
     errors = ext.gaip_blender.errors
     paths = expand_inputs(args.inputs, ext.gaip_blender.importers.is_imu_file)
     t0 = time.perf_counter()
     try:
+        blend_file.check_writable(args.out)  # before any work: a read-only folder fails now, not after
+        lock_timeout = getattr(args, "lock_timeout", blend_file.LOCK_TIMEOUT_S)
+        synced = blend_file.open_blend(args.out, lock_timeout)
         if args.out.is_file():
-            bpy.ops.wm.open_mainfile(filepath=str(args.out.resolve()), load_ui=False)
             print(f"opened {args.out} (adding to it)")
-        else:
-            bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
         engine = baking.get_engine(args.model, threads=args.threads)
         scene = bpy.context.scene
         target = baking.NEW if args.armature == "new" else args.armature
@@ -115,16 +108,24 @@ def run(args):
     baked = [r for r in results if not r.error]
     if baked:
         scene.frame_set(scene.frame_start)
+        arm_name = obj.name
+        own = {"actions": [r.action for r in baked], "objects": [obj.name] if target == baking.NEW else []}
         try:
-            out = save_blend(bpy, args.out)
+            report = blend_file.save_merged(args.out, synced, scene, lock_timeout, own=own)
+        except errors.GaipError as exc:  # the lock timed out: the message names where the takes are
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            return 1
         except Exception as exc:  # bpy raises RuntimeError("Error: cannot write ...") on a full disk etc.
             reason = str(exc).removeprefix("Error: ").strip()
             print(f"error: {args.out}: could not write the .blend ({reason}); {len(baked)} baked take(s) not "
                   "saved" + (", the existing file is unchanged" if args.out.is_file() else ""),
                   file=sys.stderr, flush=True)
             return 1
-        print(f"wrote {out}: {len(baked)} Action(s) on armature {obj.name!r}, mode {args.mode}, "
+        print(f"wrote {report.path}: {len(baked)} Action(s) on armature {arm_name!r}, mode {args.mode}, "
               f"model {engine.card.get('version')}")
+        merged = report.appended["actions"]
+        if merged:
+            print(f"kept {len(merged)} Action(s) another bake saved meanwhile: {', '.join(merged)}")
     summary = baking.summary_lines(results)[-1]
     if fbx_failed:
         summary += f", {fbx_failed} FBX export(s) failed"

@@ -17,7 +17,9 @@ import sys
 import zlib
 from pathlib import Path
 
-from gaip_mocap.gaip_blender.errors import GaipError, InputError
+import numpy as np
+
+from gaip_mocap.gaip_blender.errors import GaipError, InputError, ModelError
 
 IMU_GT_SUFFIXES = (".gtake", ".pkl")
 
@@ -67,7 +69,7 @@ def collect(sources):
 
 
 def load_sequence(path, kind, args, realism, fps):
-    """-> (name, ori, acc, valid or None, gt_pose)."""
+    """-> (name, ori, acc, valid or None, gt_pose, reader notes)."""
     if kind == "imu":
         from gaip_mocap.gaip_blender.importers import load_imu_file
 
@@ -75,14 +77,14 @@ def load_sequence(path, kind, args, realism, fps):
         if rec.gt_pose is None:
             raise InputError("the file carries no ground-truth pose to score against", path=path)
         _check_fps(rec.fps, fps, path)
-        return rec.name, rec.require_calibrated(), rec.acc, rec.valid, rec.gt_pose
+        return rec.name, rec.require_calibrated(), rec.acc, rec.valid, rec.gt_pose, list(rec.notes)
     from gaip_mocap.mocap_data.imu_synth import synthesize
 
     _, load_smpl_motion, _ = _motion_api()
     motion = load_smpl_motion(path, skeleton_map=args.skeleton_map, fps=fps)
     seed = (args.seed * 1_000_003 + zlib.crc32(path.name.encode())) % 2 ** 32  # same rule as `synth`
     ori, acc = synthesize(motion, rng=seed, realism=realism)
-    return getattr(motion, "name", "") or path.stem, ori, acc, None, motion.local_rots
+    return getattr(motion, "name", "") or path.stem, ori, acc, None, motion.local_rots, []
 
 
 def _check_fps(have, want, path):
@@ -96,11 +98,17 @@ def evaluate(engine, items, args, realism, log=print):
     per_seq, failures = [], []
     for i, (path, kind) in enumerate(items, 1):
         try:
-            name, ori, acc, valid, gt = load_sequence(path, kind, args, realism, engine.fps)
+            name, ori, acc, valid, gt, notes = load_sequence(path, kind, args, realism, engine.fps)
             sol = engine.solve(ori, acc, valid, mode=args.mode, source=path)
+            bad = np.flatnonzero(~np.isfinite(sol.pose).all(axis=(1, 2, 3)))
+            if bad.size:  # a broken model must fail the run, not fill the table with NaN
+                raise ModelError(f"{path}: the model's output is not finite at {bad.size} frame(s), first at "
+                                 f"frame {int(bad[0])}")
             m = M.sequence_metrics(sol.pose, gt, fps=engine.fps, smpl_model=args.smpl_model)
             entry = {"name": name, "source": str(path), "frames": int(len(gt)),
                      "filled_samples": int(sol.filled.sum()), **m}
+            if notes:  # what the reader found (damaged records, gaps, invalid samples): never silent
+                entry["notes"] = notes
             per_seq.append(entry)
             log(f"[{i}/{len(items)}] {path}: {len(gt)} frames")
         except GaipError as exc:

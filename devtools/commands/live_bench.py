@@ -63,19 +63,22 @@ def _clip(path, seconds):
     np.savez(path, ori=axis_angle_to_matrix(amp * np.sin(2 * np.pi * freq * t)), acc=3 * np.cos(2 * np.pi * freq * t))
 
 
-def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, engine_thread=True):
-    live = ext.gaip_blender.live.session
+def measure(bpy, protocol, seconds, model_path, record=True, settle_s=1.5, engine_thread=True):
+    from gaip_mocap.blender import armature, baking, live_runtime, live_tick
+    from gaip_mocap.gaip_blender.calibration import Calibration
+    from gaip_mocap.gaip_blender.devices.rig import specs_for_ports
     from gaip_mocap.gaip_blender.devices.simulator import random_rotations
+    from gaip_mocap.gaip_blender.live import session as live
+    from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    obj = ext.blender.armature.build_smpl_armature(bpy.context.scene.collection, "Bench")
-    engine = ext.blender.baking.get_engine(str(model_path))
-    rt = ext.blender.live_runtime.get()
-    tick = ext.blender.live_tick.tick
+    obj = armature.build_smpl_armature(bpy.context.scene.collection, "Bench")
+    engine = baking.get_engine(str(model_path))
+    rt = live_runtime.get()
+    tick = live_tick.tick
     rng = np.random.default_rng(1)
     # any calibration times the same; the simulator's hidden truth is in the other process
-    cal = ext.gaip_blender.calibration.Calibration(ext.gaip_blender.skeleton.IMU_NAMES, random_rotations(rng, 6),
-                                                   random_rotations(rng, 6), np.zeros((6, 3)))
+    cal = Calibration(IMU_NAMES, random_rotations(rng, 6), random_rotations(rng, 6), np.zeros((6, 3)))
     root = Path(__file__).resolve().parents[2]
     with tempfile.TemporaryDirectory() as tmp:
         clip = Path(tmp) / "clip.npz"
@@ -85,7 +88,7 @@ def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, 
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         try:
             paths = [p["path"] for p in json.loads(sim.stdout.readline())["ports"]]
-            specs = ext.gaip_blender.devices.rig.specs_for_ports(protocol, paths)
+            specs = specs_for_ports(protocol, paths)
             sess = live.LiveSession(specs, engine=engine, calibration=cal, engine_thread=engine_thread).start()
             rt.reset()
             rt.session, rt.target = sess, obj.name
@@ -134,15 +137,11 @@ def measure(bpy, ext, protocol, seconds, model_path, record=True, settle_s=1.5, 
 
 
 def run(args):
-    from ..bpy_process import import_bpy, load_extension
+    from ..bpy_process import import_bpy
     bpy = import_bpy()
-    ext = load_extension()
-    import importlib
-    for sub in ("blender.live_runtime", "blender.live_tick", "gaip_blender.live.session"):
-        importlib.import_module(f"{ext.__name__}.{sub}")
     with tempfile.TemporaryDirectory() as tmp:
         model, note = resolve_model(args.model, tmp)
-        r = measure(bpy, ext, args.protocol, args.seconds, model, record=not args.no_record,
+        r = measure(bpy, args.protocol, args.seconds, model, record=not args.no_record,
                     engine_thread=not args.engine_inline)
         r["engine_thread"] = not args.engine_inline
     r["model"], r["model_note"] = str(model), note

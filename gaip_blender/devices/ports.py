@@ -11,9 +11,10 @@ import serial
 import serial.tools.list_ports
 
 from ..errors import DeviceError
+from .protocols import PROTOCOLS
 
 URL_SCHEMES = ("socket://", "rfc2217://", "loop://")
-DEFAULT_BAUD = {"witmotion": 115200, "gaip": 921600, "hipnuc": 115200}
+DEFAULT_BAUD = {p.name: p.baud for p in PROTOCOLS.values()}
 
 
 @dataclass(frozen=True)

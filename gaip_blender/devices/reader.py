@@ -14,11 +14,13 @@ import serial
 from ..errors import DeviceError
 from .gaip_line import GaipLineDecoder
 from .hipnuc import HipnucDecoder
+from . import protocols
 from .ports import DEFAULT_BAUD, open_port
 from .sample import Sample
 from .witmotion import WitMotionDecoder
 
-DECODERS = {"witmotion": WitMotionDecoder, "gaip": GaipLineDecoder, "hipnuc": HipnucDecoder}
+DECODERS = {protocols.WITMOTION: WitMotionDecoder, protocols.GAIP: GaipLineDecoder, protocols.HIPNUC: HipnucDecoder}
+assert set(DECODERS) == set(protocols.NAMES), "every protocol of the registry needs a decoder"
 
 
 class PortReader:

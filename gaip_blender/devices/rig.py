@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..skeleton import IMU_NAMES
+from . import protocols
 from .reader import PortReader
 
 FRESH, HELD, MISSING = 0, 1, 2
@@ -190,7 +191,7 @@ class PortSpec:
     baudrate: int = None
 
     def sensor_map(self, n_slots):
-        if self.protocol == "witmotion":
+        if not protocols.get(self.protocol).hub:
             if self.sensor is None:
                 raise ValueError(f"{self.path}: a WitMotion port needs the rig slot of its sensor")
             return {0: int(self.sensor)}
@@ -199,8 +200,8 @@ class PortSpec:
 
 def specs_for_ports(protocol, paths):
     """PortSpecs for ports in sensor order: WitMotion one port per rig slot, a hub (gaip, hipnuc) one port."""
-    if protocol == "witmotion":
-        return [PortSpec(p, "witmotion", sensor=i) for i, p in enumerate(paths)]
+    if not protocols.get(protocol).hub:
+        return [PortSpec(p, protocol, sensor=i) for i, p in enumerate(paths)]
     return [PortSpec(paths[0], protocol)]
 
 

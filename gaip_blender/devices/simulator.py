@@ -31,10 +31,10 @@ from ..calibration import DEFAULT_HELD, HOLD_ALIGNMENTS
 from ..rotations import (axis_angle_to_matrix, axis_rotation, matrix_to_axis_angle, matrix_to_quat, quat_to_matrix,
                          slerp)
 from ..skeleton import IMU_NAMES
-from . import gaip_line, hipnuc, witmotion
+from . import gaip_line, hipnuc, protocols, witmotion
 from .sample import STANDARD_GRAVITY, UP
 
-PROTOCOLS = ("witmotion", "gaip", "hipnuc")
+PROTOCOLS = protocols.NAMES
 
 
 def random_rotations(rng, n):
@@ -150,10 +150,11 @@ class Simulator:
         self.phases = [p for p in self.phases if p[2] > p[1]]
         self.duration = self.phases[-1][2]
         self._hub_clock = float(self.rng.uniform(0, 4000))      # hub uptime at start, seconds
-        n_ports = self.n_sensors if protocol == "witmotion" else 1
-        names = [f"imu{i}" for i in range(n_ports)] if protocol == "witmotion" else ["hub0"]
+        hub = protocols.get(protocol).hub
+        n_ports = 1 if hub else self.n_sensors
+        names = ["hub0"] if hub else [f"imu{i}" for i in range(n_ports)]
         self.ports = [_Port(os.path.join(link_dir, nm) if link_dir else None) for nm in names]
-        self.port_labels = list(self.sensor_labels) if protocol == "witmotion" else ["hub"]
+        self.port_labels = ["hub"] if hub else list(self.sensor_labels)
         self.port_rates = [self.rate] * n_ports
         self.samples_sent = np.zeros(self.n_sensors, np.int64)
         self.samples_dropped = np.zeros(self.n_sensors, np.int64)
@@ -238,7 +239,7 @@ class Simulator:
 
     # -- bytes
     def port_sensors(self, port):
-        return [port] if self.protocol == "witmotion" else list(range(self.n_sensors))
+        return list(range(self.n_sensors)) if protocols.get(self.protocol).hub else [port]
 
     def frame_bytes(self, t):
         """Per-port bytes for every sensor's sample at time t (drops and garbage applied)."""
@@ -257,9 +258,9 @@ class Simulator:
             if not present[s] or (self.drop and self.rng.random() < self.drop):
                 self.samples_dropped[s] += 1
                 continue
-            if self.protocol == "witmotion":
+            if self.protocol == protocols.WITMOTION:
                 data = witmotion.encode_sample(quat[s], f[s], gyro, quat_order=self.quat_order)
-            elif self.protocol == "gaip":
+            elif self.protocol == protocols.GAIP:
                 t_us = int((self._hub_clock + t) * 1e6) & 0xFFFFFFFF
                 data = gaip_line.encode_sample(s, t_us, quat[s], f[s])
             else:
@@ -342,7 +343,7 @@ class Simulator:
         self.finished.set()
 
     def _host_bytes(self, port, data):
-        if not data or self.protocol != "witmotion":
+        if not data or self.protocol != protocols.WITMOTION:
             return
         for reg, value in witmotion.parse_config_commands(data):
             self.host_commands.append((port, reg, value))

@@ -82,7 +82,7 @@ def gap_note(grid, times, fps):
     size = int(ends[longest] - starts[longest])
     return (f"{int(missing.sum())} frames without a record in {len(starts)} gap(s) of the timestamps (longest "
             f"{size} frames, {size / fps:.3g} s, from {times[starts[longest]]:.3f} s): held from the record "
-            "before and flagged missing")
+            "before (before the first record: from it) and flagged missing")
 
 
 def order_note(grid):

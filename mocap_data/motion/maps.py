@@ -104,6 +104,8 @@ def load_map(spec):
         raise InputError(f"not valid JSON: {exc.msg}", path=p, line=exc.lineno) from None
     except UnicodeDecodeError as exc:
         raise InputError(f"not UTF-8 text ({exc.reason})", path=p) from None
+    except RecursionError:  # json nests one Python frame per level: 200,000 levels is not a map
+        raise InputError("nested too deeply to be a skeleton map", path=p) from None
     return parse_map(doc, p)
 
 

@@ -26,10 +26,11 @@ import numpy as np
 
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.fk import global_to_local
-from gaip_mocap.gaip_blender.rotations import matrix_to_axis_angle, matrix_to_quat, normalize, quat_to_matrix, slerp
+from gaip_mocap.gaip_blender.rotations import matrix_to_axis_angle, matrix_to_quat, quat_to_matrix, slerp
 from gaip_mocap.gaip_blender.skeleton import PARENTS, REST_OFFSETS, rest_joints
-from .geometry import angle_between, frame_from, rotation_between
+from .geometry import frame_from, rotation_between
 from .maps import UNITS
+from .rest import choose_reference, detect_axes, looks_like_tpose, raise_arms  # noqa: F401 (re-exported)
 
 MAIN_CHILD = {1: 4, 2: 5, 3: 6, 4: 7, 5: 8, 6: 9, 7: 10, 8: 11, 9: 12, 12: 15, 13: 16, 14: 17,
               16: 18, 17: 19, 18: 20, 19: 21, 20: 22, 21: 23}
@@ -37,7 +38,9 @@ SPINE_CHAIN = (0, 3, 6, 9, 12)
 ALWAYS_IDENTITY = (10, 11, 22, 23)
 SMPL_REST = rest_joints()
 SMPL_LEG = float(np.linalg.norm(REST_OFFSETS[4]) + np.linalg.norm(REST_OFFSETS[7]))
-_AXES = np.eye(3)
+# limb joints driven by the frame that carries their segment (the parent of the next mapped joint),
+# so in-chain twist and roll bones between mapped joints keep the twist they take
+LIMBS = (1, 2, 4, 5, 7, 8, 13, 14, 16, 17)
 
 
 @dataclass
@@ -71,42 +74,6 @@ def detect_units(src, smap, idx):
                      "set \"units\" in a skeleton map", path=src.path)
 
 
-def _snap(v, exclude=None):
-    """Nearest signed world axis to v (optionally perpendicular to `exclude`)."""
-    best, score = None, -2.0
-    for ax in _AXES:
-        if exclude is not None and abs(ax @ exclude) > 0.5:
-            continue
-        for s in (1.0, -1.0):
-            c = float(s * ax @ v)
-            if c > score:
-                best, score = s * ax, c
-    return best
-
-
-def detect_axes(pos_ref, idx, up="auto"):
-    """A (3,3) with rows (left, up, forward) in source world coordinates."""
-    hips_mid = 0.5 * (pos_ref[idx[1]] + pos_ref[idx[2]])
-    if up == "auto":
-        u = _snap(normalize(pos_ref[idx[12]] - hips_mid))
-    else:
-        u = np.eye(3)["xyz".index(up[1])] * (1.0 if up[0] == "+" else -1.0)
-    left = _snap(normalize(pos_ref[idx[1]] - pos_ref[idx[2]]), exclude=u)
-    return np.stack([left, u, np.cross(left, u)])
-
-
-def looks_like_tpose(pos, idx, tol_deg=25.0):
-    """pos (J,3) in SMPL axes. Upper arms and forearms along +-x, legs down, trunk up."""
-    tol = np.deg2rad(tol_deg)
-    checks = [((16, 18), (1, 0, 0)), ((18, 20), (1, 0, 0)), ((17, 19), (-1, 0, 0)), ((19, 21), (-1, 0, 0)),
-              ((1, 4), (0, -1, 0)), ((4, 7), (0, -1, 0)), ((2, 5), (0, -1, 0)), ((5, 8), (0, -1, 0)),
-              ((0, 12), (0, 1, 0))]
-    for (a, b), d in checks:
-        if angle_between(pos[idx[b]] - pos[idx[a]], np.array(d, float)) > tol:
-            return False
-    return True
-
-
 def _targets(idx):
     """SMPL joint -> (source a, source b) whose segment the SMPL bone j -> main child must follow."""
     out = {}
@@ -123,17 +90,36 @@ def _targets(idx):
     return out
 
 
-def _drivers(idx):
+def _drivers(idx, targets, parents):
     """SMPL joint -> source joint whose global frame gives its twist."""
     drv = {}
     for j in range(24):
         if j in ALWAYS_IDENTITY or idx[j] is None:
             continue
         drv[j] = idx[j]
+    for j in LIMBS:
+        if j in targets:
+            a, b = targets[j]
+            if parents[b] != a and _is_below(parents, parents[b], a):
+                drv[j] = int(parents[b])
     for elbow, wrist in ((18, 20), (19, 21)):
         if idx[wrist] is not None:
             drv[elbow] = idx[wrist]
+    # spine joints above the highest mapped one (the map lacks the chest) take the frame that carries
+    # the source spine up to the neck, not a blend towards the neck's own bend
+    top = max((j for j in (3, 6, 9) if idx[j] is not None), key=SPINE_CHAIN.index, default=0)
+    for j in (3, 6, 9):
+        if SPINE_CHAIN.index(j) > SPINE_CHAIN.index(top):
+            drv[j] = int(parents[idx[12]])
     return drv
+
+
+def _is_below(parents, j, ancestor):
+    while j >= 0:
+        if j == ancestor:
+            return True
+        j = parents[j]
+    return False
 
 
 def reference_rotations(pos_ref, idx, targets):
@@ -182,36 +168,22 @@ def retarget(src, smap, keep=False):
     rest_g, rest_p = src.rest_pose()
     T = glob.shape[0]
 
-    rest = smap.rest
-    if isinstance(rest, dict):
-        n = rest["tpose_frame"]
-        if n >= T:
-            raise InputError(f"the map says frame {n} is a T-pose but the clip has {T} frames",
-                             path=src.path, field="rest")
-        ref_g, ref_p, ref_name = glob[n], pos[n], f"frame {n}"
-    else:
-        ref_g, ref_p, ref_name = rest_g[0], rest_p[0], "zero"
-    A = detect_axes(ref_p, idx, smap.up)
-    if rest == "auto":
-        if not looks_like_tpose(ref_p @ A.T, idx):
-            if looks_like_tpose(pos[0] @ A.T, idx):
-                ref_g, ref_p, ref_name = glob[0], pos[0], "frame 0"
-            else:
-                ref_name = "synthesized"
-    if rest == "synthesize":
-        ref_name = "synthesized"
+    ref = choose_reference(glob, pos, rest_g[0], rest_p[0], idx, src.parents, smap, src.path,
+                           rest_file=None)
+    A, ref_name = ref.axes, ref.name
 
     gw = np.einsum("ij,tkjl->tkil", A, glob)   # A @ G
     pw = pos @ A.T
-    ref_gw = A @ ref_g
-    ref_pw = ref_p @ A.T
     targets = _targets(idx)
-    drivers = _drivers(idx)
+    drivers = _drivers(idx, targets, src.parents)
     if ref_name == "synthesized":
         from .synth_tpose import synthesize_constants
         consts = synthesize_constants(gw, pw, idx, targets, drivers, SMPL_REST, MAIN_CHILD)
         ref_max = float("nan")
     else:
+        ref_g, ref_p = raise_arms(ref.glob, ref.pos, idx, src.parents, A)
+        ref_gw = A @ ref_g
+        ref_pw = ref_p @ A.T
         q = reference_rotations(ref_pw, idx, targets)
         consts = {j: ref_gw[kk].T @ q[j] for j, kk in drivers.items()}  # source-local -> SMPL bone
         imu = [18, 19, 4, 5, 15, 0]

@@ -46,7 +46,7 @@ def test_preferences_port_protocol_take_folder_and_fps_drive_live_capture(prefs,
     scene, obj = live_scene
     s = scene.gaip_live
     s.protocol, s.ports, s.takes_dir, s.take_name = 'WITMOTION', "", "", "pref"
-    prefs.protocol, prefs.port = 'gaip', sim.paths[0]
+    prefs.protocol, prefs.port = 'GAIP', sim.paths[0]
     prefs.take_folder = str(tmp_path / "pref_takes")
     prefs.fps = 30
     assert bpy.ops.gaip.live_connect() == {'FINISHED'}

@@ -261,6 +261,18 @@ def test_a_deeply_nested_take_header_is_an_input_error(tmp_path):
         load_imu_file(path)
 
 
+def test_a_ground_truth_layout_without_gt_trans_is_an_input_error(tmp_path):
+    path = tmp_path / "gt.gtake"
+    with TakeWriter(path, FPS, IMU_NAMES, ground_truth=True, fsync_interval=0) as w:
+        ori, acc = spinning(3)
+        w.append_many(np.arange(3) / FPS, matrix_to_quat(ori), acc, None, np.tile(np.eye(3), (3, 24, 1, 1)),
+                      np.zeros((3, 3)))
+    fields = [f if f[0] != "gt_trans" else ["spare", "u1", [12]] for f in read_take(path).header["record_fields"]]
+    set_header(path, record_fields=fields)
+    with pytest.raises(InputError, match="gt.gtake, field 'record_fields': record layout lacks gt_trans"):
+        load_imu_file(path)
+
+
 @pytest.mark.parametrize("exc", [RecursionError("maximum recursion depth exceeded"), MemoryError(),
                                  ValueError("Maximum allowed size exceeded"), OverflowError("too big")])
 def test_any_reader_failure_becomes_an_input_error_naming_the_file(tmp_path, monkeypatch, exc):

@@ -59,16 +59,50 @@ def test_zip_is_built_validated_and_holds_only_the_extension(linux_zip):
     assert 'id = "gaip_mocap"' in manifest and 'blender_version_min = "4.2.0"' in manifest
 
 
+# Runs install_check.py with `import onnxruntime` allowed only from the extension's own site-packages
+# under the temporary user dir: the project venv has a stock onnxruntime of its own, which would
+# otherwise be found first, and then the bake would not run on the zip's (trimmed) wheel. Prints
+# where onnxruntime was imported from and what its capi/ folder held then (the wheels are removed
+# again when the extension is disabled at the end).
+BUNDLED_ORT_ONLY = r'''
+import importlib.machinery, json, os, runpy, sys
+script, user_dir = sys.argv[1], os.path.realpath(sys.argv[3])
+found = {}
+class BundledOnly:
+    def find_spec(self, name, path=None, target=None):
+        if name != "onnxruntime":
+            return None
+        paths = [p for p in sys.path if os.path.realpath(p).startswith(user_dir + os.sep)]
+        spec = importlib.machinery.PathFinder.find_spec(name, paths)
+        if spec is None:
+            raise ModuleNotFoundError(f"onnxruntime is not installed under {user_dir}", name=name)
+        found.update(origin=spec.origin, capi=sorted(os.listdir(os.path.join(os.path.dirname(spec.origin), "capi"))))
+        return spec
+sys.meta_path.insert(0, BundledOnly())
+sys.argv = sys.argv[1:]
+try:
+    runpy.run_path(script, run_name="__main__")
+finally:
+    print("BUNDLED_ORT " + json.dumps(dict(found, file=getattr(sys.modules.get("onnxruntime"), "__file__", None))))
+'''
+
+
 def test_install_enable_use_disable_in_isolated_user_dir(linux_zip, tmp_path, tiny_model):
     _, path = linux_zip
     user_dir = tmp_path / "blender-user"
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user_dir))
     take = ROOT / "examples" / "cmu94_indian_dance.gtake"
-    res = subprocess.run([sys.executable, str(Path(__file__).with_name("install_check.py")), str(path),
-                          str(user_dir), str(take), str(tiny_model[0])],
+    res = subprocess.run([sys.executable, "-c", BUNDLED_ORT_ONLY, str(Path(__file__).with_name("install_check.py")),
+                          str(path), str(user_dir), str(take), str(tiny_model[0])],
                          capture_output=True, text=True, env=env, timeout=300)
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("INSTALL_CHECK ")]
     assert res.returncode == 0 and lines, res.stdout[-3000:] + res.stderr[-3000:]
+    # The bake ran on the zip's onnxruntime (linux-x64: the trimmed wheel, without the C API library).
+    ort = [json.loads(ln[len("BUNDLED_ORT "):]) for ln in res.stdout.splitlines() if ln.startswith("BUNDLED_ORT ")]
+    assert ort and ort[-1].get("file") and ort[-1]["file"] == ort[-1]["origin"], ort
+    assert Path(ort[-1]["file"]).resolve().is_relative_to(user_dir.resolve()), ort
+    capi = ort[-1]["capi"]
+    assert "libonnxruntime_providers_shared.so" in capi and not any(n.startswith("libonnxruntime.so") for n in capi), capi
     steps = json.loads(lines[-1][len("INSTALL_CHECK "):])["steps"]
     failed = [s for s in steps if not s["ok"]]
     assert not failed, failed

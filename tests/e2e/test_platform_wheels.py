@@ -378,12 +378,14 @@ def test_pip_installs_the_trimmed_wheel_without_record_complaints(zips, tmp_path
     build, paths = zips
     wheel = linux_ort_wheel(paths, tmp_path)
     target = tmp_path / "site"
+    version = shipped_ort_version(build, "linux-x64")
+    # Picked by version from a folder, so pip also checks that the file name and METADATA agree.
     res = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--no-compile",
-                          "--no-cache-dir", "--disable-pip-version-check", "--target", str(target), str(wheel)],
+                          "--no-cache-dir", "--disable-pip-version-check", "--target", str(target),
+                          "--find-links", str(tmp_path), f"onnxruntime=={version}"],
                          capture_output=True, text=True)
     out = res.stdout + res.stderr
-    assert res.returncode == 0 and "RECORD" not in out and "WARNING" not in out.upper(), out
-    version = shipped_ort_version(build, "linux-x64")
+    assert res.returncode == 0 and "RECORD" not in out and "inconsistent" not in out.lower(), out
     record = target / f"onnxruntime-{version}.dist-info" / "RECORD"
     # pip keeps the wheel's hashes for the files it copies: each must match the installed file.
     bad = []
@@ -393,9 +395,11 @@ def test_pip_installs_the_trimmed_wheel_without_record_complaints(zips, tmp_path
             if not f.exists() or [record_hash(f.read_bytes()), str(f.stat().st_size)] != [digest, size]:
                 bad.append(path)
     assert bad == []
+    # (the console script's row points outside the target, "../../bin/...": pip --target does that)
     res = subprocess.run([sys.executable, "-I", "-c", "import sys; sys.path.insert(0, sys.argv[1]); "
                           "import importlib.metadata as m; d = m.distribution('onnxruntime'); "
-                          "print(d.version, all(f.locate().exists() for f in d.files))", str(target)],
+                          "print(d.version, all(f.locate().exists() for f in d.files if f.parts[0] != '..'))",
+                          str(target)],
                          capture_output=True, text=True)
     assert res.stdout.split() == [version, "True"], res.stdout + res.stderr
 

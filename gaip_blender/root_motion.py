@@ -1,0 +1,107 @@
+"""Root translation from the translation graph's outputs: contact-weighted fusion and integration (numpy).
+
+The translation graph (models/translation.onnx, gaip_blender.translation) gives per frame the
+probability that each foot is on the ground (`contact` (T,2), left, right) and a root velocity
+(`velocity` (T,3), m/s, SMPL world frame, y up). The pose graph's `joints` (T,24,3) are root-relative
+and world-oriented, so a foot that stands still in the world moves the root by minus its own motion
+relative to the root:  v_foot(t) = -(j_f(t) - j_f(t-1)) * fps. The supporting foot is the more
+likely one; its contact probability p gives the weight w = clip((p - low) / (high - low), 0, 1) and
+the root velocity is  w * v_foot + (1 - w) * velocity  (TransPose's fusion, docs/references.md).
+At w = 1 the planted foot's world position does not move at all, vertically too: stairs, sitting
+down and standing up come from the foot, jumps from the velocity branch. Nothing clamps to a floor
+unless asked (`floor=True`: the lowest foot joint is kept at or above the rest pose's floor).
+
+Positions follow SMPL's `trans`: the pelvis' world position is REST_OFFSETS[0] + trans. A take starts
+at x = z = 0 with the height that puts its lowest foot joint on the rest pose's floor
+(`start_translation`), so a take that starts standing keeps the armature's rest height.
+"""
+import numpy as np
+
+from .skeleton import REST_OFFSETS, rest_joints
+
+FOOT_JOINTS = (10, 11)          # left_foot, right_foot (toe bases): the contact points
+LOWEST_JOINTS = (7, 8, 10, 11)  # ankles and feet: what stands on the floor
+DEFAULT_LOW, DEFAULT_HIGH = 0.5, 0.9
+FLOOR_Y = float(rest_joints()[list(LOWEST_JOINTS), 1].min())  # rest pose floor height (SMPL y)
+PELVIS_Y = float(REST_OFFSETS[0][1])
+
+
+def contact_weight(prob, low=DEFAULT_LOW, high=DEFAULT_HIGH):
+    """Weight of the foot velocity for a contact probability (any shape)."""
+    return np.clip((np.asarray(prob, dtype=np.float64) - low) / (high - low), 0.0, 1.0)
+
+
+def start_translation(joints0):
+    """trans (3,) of the first frame: x = z = 0, lowest foot joint on the rest floor."""
+    low = float(np.asarray(joints0, dtype=np.float64)[list(LOWEST_JOINTS), 1].min())
+    return np.array([0.0, FLOOR_Y - PELVIS_Y - low, 0.0])
+
+
+def floor_height(joints):
+    """(T,) the lowest trans y that keeps every foot joint of frame t at or above the floor."""
+    low = np.asarray(joints, dtype=np.float64)[:, list(LOWEST_JOINTS), 1].min(axis=1)
+    return FLOOR_Y - PELVIS_Y - low
+
+
+def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT_LOW, high=DEFAULT_HIGH):
+    """(T,3) root velocity in m/s. contact (T,2), velocity (T,3), joints (T,24,3); prev_joints (24,3):
+    the joints of the frame before the first (None: the first frame has no foot velocity, only the
+    network's)."""
+    contact = np.asarray(contact, dtype=np.float64)
+    velocity = np.asarray(velocity, dtype=np.float64)
+    feet = np.asarray(joints, dtype=np.float64)[:, list(FOOT_JOINTS)]           # (T,2,3)
+    before = np.concatenate([feet[:1] if prev_joints is None else
+                             np.asarray(prev_joints, dtype=np.float64)[None, list(FOOT_JOINTS)], feet[:-1]])
+    v_feet = -(feet - before) * fps                                              # (T,2,3)
+    side = np.argmax(contact, axis=1)
+    rows = np.arange(len(contact))
+    w = contact_weight(contact[rows, side], low, high)
+    if prev_joints is None and len(w):
+        w[0] = 0.0
+    return w[:, None] * v_feet[rows, side] + (1.0 - w[:, None]) * velocity
+
+
+def integrate(velocity, fps, start):
+    """Positions (T,3): p[0] = start, p[t] = p[t-1] + velocity[t] / fps."""
+    v = np.asarray(velocity, dtype=np.float64).copy()
+    if not len(v):
+        return v
+    v[0] = 0.0
+    return np.asarray(start, dtype=np.float64) + np.cumsum(v, axis=0) / fps
+
+
+def take_translation(contact, velocity, joints, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH):
+    """trans (T,3) of a whole take (offline or the online outputs of a whole take)."""
+    joints = np.asarray(joints, dtype=np.float64)
+    v = fused_velocity(contact, velocity, joints, fps, None, low, high)
+    if not floor:
+        return integrate(v, fps, start_translation(joints[0]))
+    tracker = RootTracker(fps, floor=True, low=low, high=high)
+    return np.stack([tracker.step(c, vv, j) for c, vv, j in zip(contact, velocity, joints)]) if len(v) else v
+
+
+class RootTracker:
+    """The same fusion one frame at a time (live): step(contact (2,), velocity (3,), joints (24,3)) ->
+    trans (3,). With floor=True the height never lets a foot joint sink below the floor, and the
+    clamped height is what the next frame continues from."""
+
+    def __init__(self, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH):
+        self.fps, self.floor, self.low, self.high = float(fps), bool(floor), low, high
+        self.reset()
+
+    def reset(self):
+        self.position = None
+        self.prev_joints = None
+
+    def step(self, contact, velocity, joints):
+        joints = np.asarray(joints, dtype=np.float64)
+        if self.position is None:
+            pos = start_translation(joints)
+        else:
+            v = fused_velocity(np.asarray(contact)[None], np.asarray(velocity)[None], joints[None], self.fps,
+                               self.prev_joints, self.low, self.high)[0]
+            pos = self.position + v / self.fps
+        if self.floor:
+            pos[1] = max(pos[1], floor_height(joints[None])[0])
+        self.position, self.prev_joints = pos, joints
+        return pos.copy()

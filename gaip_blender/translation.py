@@ -1,0 +1,73 @@
+"""The translation graph (models/translation.onnx + card models/translation.json), verified like the
+pose graph, and where a pose model's card says which one belongs to it.
+
+A pose card names its translation graph with `"translation": {"onnx_file": "translation.onnx"}` (a
+path relative to the card's folder). A card without that key has no translation: takes bake in place
+(`find_translation` returns None and a note saying so). The translation card's own `fusion` block holds
+the contact thresholds of gaip_blender.root_motion (`low`, `high`).
+
+Graph I/O (docs/dev-interfaces.md, "Translation graph"): inputs ori (B,T,6,3,3), acc (B,T,6,3) as the
+pose graph takes them and joints (B,T,24,3), the pose graph's `joints` output for the same frames;
+outputs contact (B,T,2) foot contact probabilities (left, right) and velocity (B,T,3) root velocity in
+m/s, SMPL world frame.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError
+from .model_card import default_card_path, verify_model
+from .root_motion import DEFAULT_HIGH, DEFAULT_LOW
+
+CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32", (None, None, 6, 3)),
+                   "joints": ("float32", (None, None, 24, 3))}
+CONTRACT_OUTPUTS = {"contact": ("float32", (None, None, 2)), "velocity": ("float32", (None, None, 3))}
+CONTRACT = (CONTRACT_INPUTS, CONTRACT_OUTPUTS, tuple(CONTRACT_OUTPUTS))
+CARD_KEY = "translation"
+NO_TRANSLATION = "has no translation model: takes are baked in place (the root stays at its rest position)"
+NO_JOINTS = "has no joints output, which the translation model needs: takes are baked in place"
+
+
+class TranslationModel:
+    """A verified translation graph. run(ori, acc, joints) -> (contact, velocity), batched windows."""
+
+    def __init__(self, model_path, card_path=None, threads=1):
+        self.path = Path(model_path)
+        self.card, self.session = verify_model(self.path, card_path, threads, contract=CONTRACT)
+        fusion = self.card.get("fusion") or {}
+        self.low = float(fusion.get("low", DEFAULT_LOW))
+        self.high = float(fusion.get("high", DEFAULT_HIGH))
+        if not 0.0 <= self.low < self.high <= 1.0:
+            raise ModelError(f"translation card of {self.path}: fusion needs 0 <= low < high <= 1, "
+                             f"got {self.low}, {self.high}")
+        self.fps = float(self.card.get("fps", 60))
+
+    def run(self, ori, acc, joints):
+        """ori (B,T,6,3,3), acc (B,T,6,3), joints (B,T,24,3) float32 -> (contact (B,T,2), velocity (B,T,3))."""
+        contact, velocity = self.session.run(["contact", "velocity"], {
+            "ori": ori, "acc": acc, "joints": np.ascontiguousarray(joints, dtype=np.float32)})
+        return contact, velocity
+
+
+def translation_path(pose_card, pose_card_path):
+    """The translation .onnx a pose card names, or None."""
+    entry = pose_card.get(CARD_KEY)
+    if not entry:
+        return None
+    name = entry.get("onnx_file") if isinstance(entry, dict) else entry
+    if not isinstance(name, str) or not name:
+        raise ModelError(f"model card {pose_card_path}: {CARD_KEY!r} must name an .onnx file "
+                         "(\"translation\": {\"onnx_file\": \"translation.onnx\"})")
+    return Path(pose_card_path).parent / name
+
+
+def find_translation(pose_card, pose_card_path, has_joints, threads=1, override=None):
+    """(TranslationModel | None, note): the translation graph for a pose model. override: a path to
+    use instead of the card's. A named graph that fails its checks raises ModelError (never a silent
+    bake in place); none named gives None and the note to tell the user once."""
+    path = Path(override) if override is not None else translation_path(pose_card, pose_card_path)
+    if path is None:
+        return None, f"model {Path(pose_card_path).with_suffix('.onnx').name} {NO_TRANSLATION}"
+    if not has_joints:
+        return None, f"model {Path(pose_card_path).with_suffix('.onnx').name} {NO_JOINTS}"
+    return TranslationModel(path, default_card_path(path), threads), ""

@@ -1,0 +1,71 @@
+"""Training data of the translation network: corpus clips, the pose model's joints on them, targets.
+
+Per clip (float32): ori (T,6,3,3), acc (T,6,3) as in the cache; joints (T,24,3) = what the pose model
+(models/gaip.onnx through gaip_blender.engine, offline) makes of the clip's IMUs, the input the
+translation graph gets at run time; contact (T,2) and velocity (T,3) m/s from the clip's ground truth
+(mocap_data.root_truth); true_joints (T,24,3) world positions (for validation).
+HOLDOUT_PREFIXES: clips left out of translation training and scored separately (the pose model did
+train on them).
+"""
+import numpy as np
+import torch
+
+from gaip_mocap.mocap_data.root_truth import foot_contacts, root_velocity
+
+from .data import WindowSampler, read_cache, synthetic_clips
+
+FPS = 60.0
+HOLDOUT_PREFIXES = ("cmu-expmap/test/",)
+KEYS = ("ori", "acc", "joints", "contact", "velocity")
+
+
+def is_holdout(clip):
+    return str(clip.get("file", "")).startswith(HOLDOUT_PREFIXES)
+
+
+def prepare(clip, engine):
+    """Corpus clip dict -> the arrays of the module doc (engine: gaip_blender.engine.Engine)."""
+    ori = np.ascontiguousarray(clip["ori"], dtype=np.float32)
+    acc = np.ascontiguousarray(clip["acc"], dtype=np.float32)
+    sol = engine.solve(ori, acc, mode="offline")
+    true = np.asarray(clip["joints"], dtype=np.float64)
+    out = {"ori": ori, "acc": acc, "joints": sol.joints,
+           "contact": foot_contacts(true, FPS), "velocity": root_velocity(true, FPS), "true_joints": true}
+    out = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in out.items()}
+    out.update(id=clip.get("id", "?"), file=clip.get("file", ""), source=clip.get("source", ""))
+    return out
+
+
+def load_splits(cache, engine, mirror=True, synthetic=0, seed=0):
+    """(train, val, holdout) lists of prepared clips."""
+    if synthetic:
+        train = synthetic_clips(synthetic, 240, seed)
+        val = synthetic_clips(max(1, synthetic // 2), 240, seed + 1000)
+        return [prepare(c, engine) for c in train], [prepare(c, engine) for c in val], []
+    train_all = read_cache(cache, "train", mirror=mirror)
+    train = [prepare(c, engine) for c in train_all if not is_holdout(c)]
+    holdout = [prepare(c, engine) for c in train_all if is_holdout(c) and not c.get("mirrored")]
+    val = [prepare(c, engine) for c in read_cache(cache, "val", mirror=False)]
+    return train, val, holdout
+
+
+class Sampler(WindowSampler):
+    """models.data.WindowSampler (shuffled, resumable) handing out this module's arrays."""
+
+    def next(self, batch=None, window=None):
+        batch = batch or self.batch
+        window = window or self.window
+        if self.pos + batch > len(self.order):
+            self.epoch, self.pos = self.epoch + 1, 0
+            self._perm()
+        pick = [self.index[i] for i in self.order[self.pos:self.pos + batch]]
+        self.pos += batch
+        out = {}
+        for k in KEYS:
+            parts = []
+            for c, s in pick:
+                arr = self.clips[c][k]
+                start = min(s, len(arr) - window)  # a shorter window inside the sampled one
+                parts.append(arr[start:start + window])
+            out[k] = torch.from_numpy(np.stack(parts))
+        return out

@@ -1,0 +1,144 @@
+"""Export a trained translation checkpoint to ONNX, write its card and link it from the pose card.
+
+    python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
+           [--pose-card models/gaip.json] [--version 1.0.0] [--cache DIR] [--no-metrics] [--no-link]
+
+The graph is models/translation_net.TranslationGraph through torch.onnx.export (opset 17, dynamic B
+and T); the card (models/translation.json) holds the I/O spec (gaip_blender.translation.CONTRACT), the
+fusion thresholds, the training command/config/commit, the pose model the network was trained on,
+the parity torch vs onnxruntime, and, unless --no-metrics, the figures of models.translation_eval
+(validation, held-out and cross-lab clips, offline and online, per activity, beside the baselines).
+--no-link leaves the pose card alone; otherwise it gains "translation": {"onnx_file", "sha256"}.
+"""
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
+from gaip_mocap.gaip_blender.root_motion import DEFAULT_HIGH, DEFAULT_LOW
+
+from .export import OPSET
+from .onnx_run import ort_session
+from .translation_net import TranslationGraph, TranslationNet
+
+IO_SPEC = {
+    "inputs": {"ori": "as the pose graph's", "acc": "as the pose graph's",
+               "joints": "the pose graph's joints output for the same frames (root-relative, world-oriented, m)"},
+    "outputs": {"contact": "probability that the left / right foot joint (10, 11) is on the ground",
+                "velocity": "root (pelvis) velocity in m/s, SMPL world frame (+y up)"},
+    "fusion": "gaip_blender/root_motion.py: supporting foot = the more likely one, weight "
+              "clip((p - low) / (high - low), 0, 1) of the velocity that keeps it still",
+}
+
+
+def load_checkpoint(path):
+    st = torch.load(path, map_location="cpu", weights_only=False)
+    net = TranslationNet(st["cfg"]["model"])
+    net.load_state_dict(st["model"])
+    net.eval()
+    return TranslationGraph(net).eval(), st
+
+
+def export_onnx(graph, out_path):
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    ori = torch.eye(3).expand(2, 30, 6, 3, 3).contiguous()
+    acc = torch.zeros(2, 30, 6, 3)
+    joints = torch.zeros(2, 30, 24, 3)
+    dyn = {0: "B", 1: "T"}
+    with torch.no_grad():
+        torch.onnx.export(graph, (ori, acc, joints), str(out_path), input_names=["ori", "acc", "joints"],
+                          output_names=["contact", "velocity"], opset_version=OPSET,
+                          dynamic_axes={k: dyn for k in ("ori", "acc", "joints", "contact", "velocity")},
+                          dynamo=False)
+    return out_path
+
+
+def random_inputs(rng, batch, frames):
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+    ori = axis_angle_to_matrix(rng.normal(size=(batch, frames, 6, 3))).astype(np.float32)
+    acc = rng.normal(scale=3.0, size=(batch, frames, 6, 3)).astype(np.float32)
+    joints = rng.normal(scale=0.4, size=(batch, frames, 24, 3)).astype(np.float32)
+    return ori, acc, joints
+
+
+def parity(graph, sess, ori, acc, joints):
+    with torch.no_grad():
+        tc, tv = graph(torch.from_numpy(ori), torch.from_numpy(acc), torch.from_numpy(joints))
+    oc, ov = sess.run(["contact", "velocity"], {"ori": ori, "acc": acc, "joints": joints})
+    return float(max(np.abs(tc.numpy() - oc).max(), np.abs(tv.numpy() - ov).max()))
+
+
+def link_pose_card(pose_card, onnx_path):
+    """Name the translation graph in the pose card (relative to the card's folder); rewrites only that key."""
+    pose_card = Path(pose_card)
+    card = json.loads(pose_card.read_text(encoding="utf-8"))
+    rel = Path(onnx_path).resolve().relative_to(pose_card.resolve().parent)
+    card["translation"] = {"onnx_file": rel.as_posix(), "sha256": sha256_file(onnx_path)}
+    pose_card.write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
+    return card["translation"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m models.translation_export", description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--out", default="models/translation.onnx")
+    ap.add_argument("--pose-card", default="models/gaip.json", help="the pose model's card to link from")
+    ap.add_argument("--version", default="1.0.0")
+    ap.add_argument("--cache", help="corpus cache for the metrics (default: the config's)")
+    ap.add_argument("--no-metrics", action="store_true")
+    ap.add_argument("--no-link", action="store_true", help="do not name the graph in the pose card")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(2)
+    graph, st = load_checkpoint(args.checkpoint)
+    out = export_onnx(graph, args.out)
+    sess = ort_session(out)
+    rng = np.random.default_rng(0)
+    par = {"random": parity(graph, sess, *random_inputs(rng, 2, 64)),
+           "random_batch1": parity(graph, sess, *random_inputs(rng, 1, 26))}
+    if max(par.values()) > 1e-4:
+        raise SystemExit(f"{out} does not reproduce {args.checkpoint}: parity {par} (max abs diff > 1e-4)")
+    run_json = Path(args.checkpoint).parent / "run.json"
+    run = json.loads(run_json.read_text()) if run_json.exists() else {}
+    cfg = st["cfg"]
+    extra = {
+        "kind": "translation",
+        "description": "root translation: foot contacts + root velocity (TransPose-style fusion), "
+                       "models/translation_net.py; docs/dev-interfaces.md",
+        "bytes": out.stat().st_size, "io": IO_SPEC,
+        "fusion": {"low": DEFAULT_LOW, "high": DEFAULT_HIGH},
+        "command": run.get("command"), "commit": run.get("git_commit"),
+        "training": {"command": run.get("command"), "config": cfg, "config_path": run.get("config_path"),
+                     "git_commit": run.get("git_commit"), "steps": st["step"],
+                     "wall_time_min": round(st["elapsed_s"] / 60, 1), "checkpoint": str(args.checkpoint),
+                     "resume": "rerun the command without --fresh (last.pt beside the checkpoint)",
+                     "torch": torch.__version__, "threads": cfg.get("threads"),
+                     "pose_model": {"file": run.get("pose_model"), "sha256": run.get("pose_model_sha256")},
+                     "clips": {k: run.get(k) for k in ("train_clips", "train_frames", "val_clips", "holdout_clips")}},
+        "export": {"command": "python -m models.translation_export " + " ".join(argv if argv is not None else sys.argv[1:]),
+                   "parity_max_abs_diff": par, "graph": "torch.onnx.export"},
+    }
+    card_path = out.with_suffix(".json")
+    write_card(out, card_path, version=args.version, name="translation", fps=60, **extra)
+    if not args.no_link:
+        print(f"linked from {args.pose_card}: {link_pose_card(args.pose_card, out)}")
+    if not args.no_metrics:
+        from .translation_eval import evaluate_cache
+        t0 = time.time()
+        cache = args.cache or cfg["data"]["cache"]
+        pose_onnx = Path(args.pose_card).with_suffix(".onnx")
+        extra["metrics"] = evaluate_cache(pose_onnx, out, cache)
+        extra["metrics"]["seconds"] = round(time.time() - t0, 1)
+        write_card(out, card_path, version=args.version, name="translation", fps=60, **extra)
+    print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB, sha256 {sha256_file(out)[:12]}...) and {card_path}")
+    print(f"parity torch vs onnxruntime (max abs diff): {par}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
