@@ -202,6 +202,7 @@ class OnlineStream:
         self.last_joints = None
         self.last_trans = None  # (3,) root translation of the last pose returned (None without translation)
         self.last_contact = None  # (2,) its foot contact probabilities
+        self.flushed_trans = []  # root translations of the poses the last flush() returned
 
     def _write(self, ori, acc):
         w = op.WINDOW
@@ -241,7 +242,9 @@ class OnlineStream:
         return self._evaluate()
 
     def flush(self):
-        """End of take: poses of the frames still waiting, the last frame repeated into the future."""
+        """End of take: poses of the frames still waiting, the last frame repeated into the future.
+        Their root translations (with a translation model) land in `flushed_trans`, in the same order."""
+        self.flushed_trans = []
         if self.pushed == 0:
             return []
         total = self.pushed
@@ -255,6 +258,7 @@ class OnlineStream:
             if frame >= first:
                 self.last_frame = self.skipped + frame
                 out.append(self._evaluate())
+                self.flushed_trans.append(self.last_trans)
         self.pushed = 0  # the stream is finished; a new push starts a new take
         self.skipped = 0
         self.holder = SampleHolder()

@@ -1,7 +1,7 @@
 """Skeleton maps: which source joint stands at each SMPL joint, and how the rest pose is given.
 
 Format (docs/skeleton-map.md): {"format": "gaip-skeleton-map", "version": 1, "joints": {smpl: source},
-"rest": "zero" | "synthesize" | {"tpose_frame": N}, "units": "auto"|"m"|"cm"|"mm"|"inch"|<metres per unit>,
+"rest": "zero" | "synthesize" | "auto" | {"tpose_frame": N} | {"tpose_file": PATH, "tpose_frame": N}, "units": "auto"|"m"|"cm"|"mm"|"inch"|<metres per unit>,
 "up": "auto"|"+y"|"-y"|"+z"|..., "hand_landmarks": {"left_thumb"|"left_index"|"left_pinky"|...: source}}.
 """
 import json
@@ -23,11 +23,21 @@ LANDMARKS = tuple(f"{s}_{k}" for s in ("left", "right") for k in ("thumb", "inde
 class SkeletonMap:
     name: str
     joints: dict                 # smpl name -> source name
-    rest: object = "auto"        # "zero" | "synthesize" | "auto" | {"tpose_frame": N}
+    rest: object = "auto"        # "zero" | "synthesize" | "auto" | {"tpose_frame": N[, "tpose_file": PATH]}
     units: object = "auto"
     up: str = "auto"
     hand_landmarks: dict = field(default_factory=dict)
     path: str = None
+
+    @property
+    def rest_file(self):
+        """The T-pose file a "tpose_file" rest names (relative to the map's folder), else None."""
+        if not isinstance(self.rest, dict) or "tpose_file" not in self.rest:
+            return None
+        p = Path(self.rest["tpose_file"])
+        if not p.is_absolute() and self.path and Path(self.path).suffix:
+            p = Path(self.path).parent / p
+        return p
 
     def resolve(self, names, path=None):
         """SMPL index -> source joint index (or None); landmark name -> index. Raises InputError."""
@@ -67,11 +77,17 @@ def parse_map(doc, origin="<map>"):
                          f"{', '.join(JOINT_NAMES)})", path=origin, field="joints")
     rest = doc.get("rest", "auto")
     if isinstance(rest, dict):
-        if set(rest) != {"tpose_frame"} or not isinstance(rest["tpose_frame"], int) or rest["tpose_frame"] < 0:
-            raise InputError("'rest' object must be {\"tpose_frame\": N} with N >= 0", path=origin, field="rest")
+        rest = {"tpose_frame": 0, **rest} if "tpose_file" in rest else rest
+        frame = rest.get("tpose_frame")
+        if (not set(rest) <= {"tpose_frame", "tpose_file"} or "tpose_frame" not in rest
+                or not isinstance(frame, int) or isinstance(frame, bool) or frame < 0):
+            raise InputError("'rest' object must be {\"tpose_frame\": N} with N >= 0, optionally with "
+                             "\"tpose_file\": PATH", path=origin, field="rest")
+        if "tpose_file" in rest and not (isinstance(rest["tpose_file"], str) and rest["tpose_file"].strip()):
+            raise InputError("'rest.tpose_file' must be a file path", path=origin, field="rest.tpose_file")
     elif rest not in ("zero", "synthesize", "auto"):
-        raise InputError(f"'rest' must be \"zero\", \"synthesize\", \"auto\" or {{\"tpose_frame\": N}}, "
-                         f"not {rest!r}", path=origin, field="rest")
+        raise InputError(f"'rest' must be \"zero\", \"synthesize\", \"auto\", {{\"tpose_frame\": N}} or "
+                         f"{{\"tpose_file\": PATH}}, not {rest!r}", path=origin, field="rest")
     units = doc.get("units", "auto")
     if not (units == "auto" or (isinstance(units, str) and units in UNITS) or (isinstance(units, (int, float)) and units > 0)):
         raise InputError(f"'units' must be auto, m, cm, mm, inch or metres per unit, not {units!r}",

@@ -124,10 +124,31 @@ def _below(parents, j):
     return np.array(sorted(out))
 
 
+def read_rest_file(smap, names, units_to_m):
+    """(glob (J,3,3), pos (J,3)) of frame `tpose_frame` of the map's `tpose_file`, indexed like `names`."""
+    from . import read_source
+    path = smap.rest_file
+    if not path.is_file():
+        raise InputError("the T-pose file the skeleton map names does not exist", path=path, field="rest.tpose_file")
+    src = read_source(path).scaled(units_to_m)
+    n = smap.rest["tpose_frame"]
+    if n >= src.num_frames:
+        raise InputError(f"the map says frame {n} is a T-pose but this file has {src.num_frames} frames",
+                         path=path, field="rest.tpose_frame")
+    where = {name: i for i, name in enumerate(src.names)}
+    missing = [name for name in names if name not in where]
+    if missing:
+        raise InputError(f"the T-pose file lacks joints of the clip: {', '.join(missing[:8])}"
+                         f"{' ...' if len(missing) > 8 else ''}", path=path, field="rest.tpose_file")
+    glob, pos = src.fk()
+    order = [where[name] for name in names]
+    return glob[n, order], pos[n, order]
+
+
 def choose_reference(glob, pos, rest_g, rest_p, idx, parents, smap, path=None, rest_file=None):
     """The Reference for a clip (glob (T,J,3,3), pos (T,J,3) in metres; rest_* the zero-channel pose).
 
-    rest_file: (glob, pos) of the map's "tpose_file" pose, already read and scaled.
+    rest_file: (glob, pos) of the map's "tpose_file" pose (read_rest_file).
     """
     rest, up = smap.rest, smap.up
     T = glob.shape[0]

@@ -30,7 +30,7 @@ from gaip_mocap.gaip_blender.rotations import matrix_to_axis_angle, matrix_to_qu
 from gaip_mocap.gaip_blender.skeleton import PARENTS, REST_OFFSETS, rest_joints
 from .geometry import frame_from, rotation_between
 from .maps import UNITS
-from .rest import choose_reference, detect_axes, looks_like_tpose, raise_arms  # noqa: F401 (re-exported)
+from .rest import choose_reference, detect_axes, looks_like_tpose, raise_arms, read_rest_file  # noqa: F401
 
 MAIN_CHILD = {1: 4, 2: 5, 3: 6, 4: 7, 5: 8, 6: 9, 7: 10, 8: 11, 9: 12, 12: 15, 13: 16, 14: 17,
               16: 18, 17: 19, 18: 20, 19: 21, 20: 22, 21: 23}
@@ -144,12 +144,6 @@ def reference_rotations(pos_ref, idx, targets):
     return q
 
 
-def _trunk_points(idx):
-    """Source joints whose segment the SMPL spine1 -> neck vector follows."""
-    low = next((idx[j] for j in (3, 6, 9) if idx[j] is not None), None)
-    return low, idx[12]
-
-
 def _swing_fix(g, d, v):
     """Rotate frames g (T,3,3) so that g @ d lies along v (T,3)."""
     return rotation_between(g @ d, v) @ g
@@ -169,7 +163,7 @@ def retarget(src, smap, keep=False):
     T = glob.shape[0]
 
     ref = choose_reference(glob, pos, rest_g[0], rest_p[0], idx, src.parents, smap, src.path,
-                           rest_file=None)
+                           rest_file=read_rest_file(smap, src.names, k) if smap.rest_file else None)
     A, ref_name = ref.axes, ref.name
 
     gw = np.einsum("ij,tkjl->tkil", A, glob)   # A @ G
@@ -209,12 +203,12 @@ def retarget(src, smap, keep=False):
             out[:, j] = _slerp_mats(out[:, lo], out[:, hi], frac)
             done[j] = True
     # one trunk swing, shared by spine1-3, lays SMPL spine1 -> neck along the source spine
-    low, top = _trunk_points(idx)
+    low = next((idx[j] for j in (3, 6, 9) if idx[j] is not None), None)
     src_low = 0.5 * (pw[:, idx[1]] + pw[:, idx[2]]) if low is None else pw[:, low]
     o = REST_OFFSETS
     chain = (np.einsum("tij,j->ti", out[:, 3], o[6]) + np.einsum("tij,j->ti", out[:, 6], o[9])
              + np.einsum("tij,j->ti", out[:, 9], o[12]))
-    fix = rotation_between(chain, pw[:, top] - src_low)
+    fix = rotation_between(chain, pw[:, idx[12]] - src_low)
     for j in (3, 6, 9):
         out[:, j] = fix @ out[:, j]
     for j in range(24):

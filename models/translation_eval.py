@@ -1,0 +1,139 @@
+"""Root translation figures of a pose + translation model pair on the corpus cache, beside the baselines.
+
+    python -m models.translation_eval [--pose models/gaip.onnx] [--translation models/translation.onnx]
+           [--cache cache/corpus] [--splits val,holdout,crosslab] [--noise none|light|realistic|...]
+           [--json OUT] [--markdown]
+
+Splits: val and crosslab of the corpus, and holdout = the train clips models/translation_data.py keeps
+out of translation training (the pose model trained on them). Each clip is solved by
+gaip_blender.engine (offline and online) and scored by mocap_data.translation_metrics against its
+ground truth, beside the two baselines (in place; the pelvis sensor's acceleration integrated twice),
+overall and per activity (mocap_data.activity). --noise re-synthesises the IMUs from the clip's motion
+with mocap_data.imu_realism (seeded per clip) instead of the cache's clean ones.
+"""
+import argparse
+import json
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from gaip_mocap.mocap_data import translation_metrics as TM
+from gaip_mocap.mocap_data.activity import ACTIVITIES, LOCOMOTION, activity_of
+
+from .data import read_cache
+from .translation_data import is_holdout
+
+SPLITS = ("val", "holdout", "crosslab")
+METHODS = ("estimate",) + TM.BASELINES
+
+
+def split_clips(cache, split):
+    if split == "holdout":
+        return [c for c in read_cache(cache, "train") if is_holdout(c)]
+    return read_cache(cache, split)
+
+
+def imu_of(clip, realism=None, seed=0):
+    """(ori, acc) of a clip: the cache's clean IMUs, or re-synthesised with sensor realism."""
+    if realism is None or not realism.active():
+        return clip["ori"], clip["acc"]
+    from gaip_mocap.gaip_blender.fk import forward_kinematics
+    from gaip_mocap.mocap_data.imu_synth import synthesize_from_fk
+    glob, pos = forward_kinematics(np.asarray(clip["pose"], np.float64), np.asarray(clip["trans"], np.float64))
+    rng = (seed * 1_000_003 + zlib.crc32(str(clip.get("id")).encode())) % 2 ** 32
+    ori, acc = synthesize_from_fk(glob, pos, 60.0, rng=rng, realism=realism)
+    return ori.astype(np.float32), acc.astype(np.float32)
+
+
+def score_clip(engine, clip, mode, realism=None):
+    ori, acc = imu_of(clip, realism)
+    sol = engine.solve(ori, acc, mode=mode)
+    m = TM.with_baselines(sol.trans, sol.joints, acc, clip["joints"], engine.fps)
+    return {"id": clip.get("id"), "file": clip.get("file"), "activity": activity_of(clip.get("file", "")),
+            "frames": int(len(ori)), **m}
+
+
+def summarise(per_clip):
+    out = {"clips": len(per_clip)}
+    for method in METHODS:
+        out[method] = TM.aggregate([c[method] for c in per_clip if c[method] is not None])
+    groups = {}
+    for act in ACTIVITIES:
+        rows = [c for c in per_clip if c["activity"] == act]
+        if rows:
+            groups[act] = {"clips": len(rows), **{m: TM.aggregate([c[m] for c in rows if c[m] is not None])
+                                                  for m in METHODS}}
+    out["by_activity"] = groups
+    loco = [c for c in per_clip if c["activity"] in LOCOMOTION]
+    if loco:
+        out["locomotion"] = {"clips": len(loco), **{m: TM.aggregate([c[m] for c in loco if c[m] is not None])
+                                                    for m in METHODS}}
+    return out
+
+
+def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("offline", "online"),
+                   realism=None, per_clip=None):
+    """{split: {"offline": summary, "online": summary}}; per_clip (a list) collects every clip's row."""
+    from gaip_mocap.gaip_blender.engine import Engine
+    engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True)
+    if engine.translation is None:
+        raise SystemExit(f"{pose_onnx}: {engine.translation_note}")
+    res = {}
+    for split in splits:
+        clips = split_clips(cache, split)
+        res[split] = {}
+        for mode in modes:
+            rows = [score_clip(engine, c, mode, realism) for c in clips]
+            if per_clip is not None:
+                per_clip += [{"split": split, "mode": mode, **r} for r in rows]
+            res[split][mode] = summarise(rows)
+    return res
+
+
+def _cell(agg, key):
+    a = agg.get(key) if agg else None
+    return "–" if not a else f"{a['mean']:.1f} ± {a['std']:.1f}"
+
+
+def markdown(res):
+    """One table: split / group, mode, then the three metrics for estimate | in place | acc integration."""
+    head = ("| split | clips | group | mode | root err cm (est / in place / acc) | drift % (est / in place / acc) "
+            "| foot skate cm/s (est / in place / acc) |")
+    lines = [head, "|---|---|---|---|---|---|---|"]
+    for split, modes in res.items():
+        for mode, s in modes.items():
+            groups = [("all", s)] + ([("walking + running", s["locomotion"])] if "locomotion" in s else []) + \
+                     [(a, g) for a, g in s["by_activity"].items()]
+            for name, g in groups:
+                cells = [" / ".join(_cell(g[m], k) for m in METHODS) for k in TM.KEYS]
+                lines.append(f"| {split} | {g['clips']} | {name} | {mode} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    from gaip_mocap.mocap_data.imu_realism import Realism
+    ap = argparse.ArgumentParser(prog="python -m models.translation_eval", description=__doc__.split("\n")[0])
+    ap.add_argument("--pose", default="models/gaip.onnx")
+    ap.add_argument("--translation", default=None, help="translation .onnx (default: the one the pose card names)")
+    ap.add_argument("--cache", default="cache/corpus")
+    ap.add_argument("--splits", default=",".join(SPLITS))
+    ap.add_argument("--modes", default="offline,online")
+    ap.add_argument("--noise", default="none")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--markdown", action="store_true")
+    args = ap.parse_args(argv)
+    rows = []
+    res = evaluate_cache(args.pose, args.translation, args.cache, args.splits.split(","), args.modes.split(","),
+                         Realism.parse(args.noise), rows)
+    print(markdown(res))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"noise": args.noise, "summary": res, "per_clip": rows}, indent=1))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
