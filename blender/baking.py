@@ -7,6 +7,12 @@ written by keyframing.write_pose_action (bulk, atomic replace). Everything that 
 the Action is touched, and the write itself is atomic, so a failing file never leaves a half-written
 Action and never harms the one it would have replaced. A new SMPL armature is only created once the
 first file has been solved.
+
+Root translation (`translation`, root_motion.KEY_MODES): "on" keys the root bone's location from the
+estimate (converted into the armature's space and scaled to its size by ArmatureMap), "inplace" keys
+it at its rest position on every frame, "off" writes no location keys at all (the root keeps whatever
+location it has). "on" with a model that has no translation model bakes in place and says so once
+per run (`BakeResult.translation_note`, one line of summary_lines).
 """
 import time
 from dataclasses import dataclass, field
@@ -17,6 +23,7 @@ import numpy as np
 
 from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.importers import formats, is_imu_file
+from ..gaip_blender.root_motion import KEY_MODES
 from ..gaip_blender.take_solve import MAX_NAME, solve_take, take_name
 from .armature import ArmatureMap, build_smpl_armature
 from .export_take import export_bvh
@@ -94,6 +101,8 @@ class BakeResult:
     timings: dict = field(default_factory=dict)  # {"import", "solve", "key"} seconds
     scene_fps: float = 0.0  # rate the Action is keyed at (preferences' fps, else the model's)
     frame_end: int = 0  # last keyed frame
+    translation: str = ""  # what the root's location keys are: "on" (estimated), "inplace", "off" (none)
+    translation_note: str = ""  # why "on" was asked for but the take was baked in place
 
     @property
     def ok(self):
@@ -123,13 +132,30 @@ def set_scene_timing(scene, fps, frame_end, frame_start=FRAME_START):
     scene.frame_end = int(frame_end)
 
 
-def write_take_action(obj, solved, action_name=None, amap=None):
-    """Key one solved take onto obj; returns the Action. Raises before touching anything on bad data."""
+def key_translation(solved, translation):
+    """(trans (T,3) or None, mode keyed): "on" without an estimate falls back to "inplace"."""
+    if translation not in KEY_MODES:
+        raise InputError(f"translation must be one of {', '.join(KEY_MODES)}, not {translation!r}",
+                         field="translation")
+    trans = getattr(solved, "trans", None)
+    if translation == "on" and trans is not None:
+        return np.asarray(trans, dtype=np.float64), "on"
+    if translation == "off":
+        return None, "off"
+    return np.zeros((len(solved), 3)), "inplace"
+
+
+def write_take_action(obj, solved, action_name=None, amap=None, translation="on"):
+    """Key one solved take onto obj; returns the Action. Raises before touching anything on bad data.
+    translation: "on" | "inplace" | "off" (module doc); the Action's `gaip_translation` says which."""
     amap = amap or ArmatureMap(obj)
-    bone_quats, _ = amap.convert(solved.pose.astype(np.float64))
+    trans, keyed = key_translation(solved, translation)
+    bone_quats, loc = amap.convert(solved.pose.astype(np.float64), trans)
     fps = action_fps(solved.fps)  # another scene rate than the model's: keys keep their times
     frames = FRAME_START + np.arange(len(solved), dtype=np.float64) * (fps / float(solved.fps))
-    action = write_pose_action(obj, action_name or solved.name, bone_quats, frames, replace=True)
+    action = write_pose_action(obj, action_name or solved.name, bone_quats, frames, root_locations=loc,
+                               root_bone=amap.root if loc is not None else None, replace=True)
+    action["gaip_translation"] = keyed
     action["gaip_source"] = str(solved.path)
     action["gaip_mode"] = solved.mode
     action["gaip_fps"] = float(solved.fps)
@@ -140,16 +166,23 @@ def write_take_action(obj, solved, action_name=None, amap=None):
     return action
 
 
-def bake_file(scene, path, engine, mode, target, action_name=None):
+def bake_file(scene, path, engine, mode, target, action_name=None, translation="on", floor=False):
     """Bake one file. target: an armature object, or a callable returning one (called only after the
-    file solved: it may create the armature). Returns a BakeResult; never raises for a bad file."""
+    file solved: it may create the armature). translation: "on" | "inplace" | "off"; floor: keep the
+    feet above the rest floor. Returns a BakeResult; never raises for a bad file."""
     t0 = time.perf_counter()
     res = BakeResult(path=str(path))
     try:
-        solved = solve_take(path, engine, mode)
+        kw = {} if translation == "on" else {"translation": False}
+        if floor:
+            kw["floor"] = True
+        solved = solve_take(path, engine, mode, **kw)
         obj = target() if callable(target) else target
         t_key = time.perf_counter()
-        action = write_take_action(obj, solved, action_name)
+        action = write_take_action(obj, solved, action_name, translation=translation)
+        res.translation = action["gaip_translation"]
+        if translation == "on" and res.translation != "on":
+            res.translation_note = solved.translation_note or "no root translation estimated: baked in place"
         res.timings = {**solved.seconds, "key": time.perf_counter() - t_key}
         res.name, res.action, res.armature = solved.name, action.name, obj.name
         res.frames, res.fps, res.filled, res.notes = len(solved), solved.fps, int(solved.filled.sum()), solved.notes
@@ -163,12 +196,16 @@ def bake_file(scene, path, engine, mode, target, action_name=None):
 
 
 def bake_files(scene, paths, engine, mode="offline", target=NEW, scheme="smpl", name_suffix="",
-               progress=None, set_scene=True, bvh_dir=None):
+               progress=None, set_scene=True, bvh_dir=None, translation="on", floor=False):
     """Bake several files onto one armature (one Action each). target: armature object, armature
     name, or NEW (an SMPL armature created on the first file that solves). progress(i, n, path) is
     called before each file. bvh_dir: None (no BVH), a folder, or BESIDE (next to each file): each
     baked take is exported there as <action>.bvh. The scene gets the model fps and a range covering
-    the longest take. Returns (list of BakeResult, armature object or None)."""
+    the longest take. translation / floor: as bake_file. Returns (list of BakeResult, armature object
+    or None)."""
+    if translation not in KEY_MODES:
+        raise InputError(f"translation must be one of {', '.join(KEY_MODES)}, not {translation!r}",
+                         field="translation")
     paths = [Path(p) for p in paths]
     holder = {}
     if target == NEW or target is None:
@@ -184,7 +221,7 @@ def bake_files(scene, paths, engine, mode="offline", target=NEW, scheme="smpl", 
         if progress is not None:
             progress(i, len(paths), path)
         name = _run_unique(take_name(path.stem + name_suffix + ".x"), used)
-        res = bake_file(scene, path, engine, mode, target_fn, name)
+        res = bake_file(scene, path, engine, mode, target_fn, name, translation, floor)
         if res.ok and bvh_dir is not None:
             folder = path.parent if bvh_dir == BESIDE else Path(bvh_dir)
             try:
@@ -234,6 +271,8 @@ def summary_lines(results):
                          f"{r.fps:g} fps{extra} ({r.seconds:.2f} s){notes}")
         else:
             lines.append(f"FAILED  {r.error or r.bvh_error}")
+    for note in dict.fromkeys(r.translation_note for r in results if r.translation_note):
+        lines.append(f"note    {note}")  # once per run, not once per file
     failed = sum(not r.ok for r in results)
     lines.append(f"{len(results) - failed} of {len(results)} files baked" + (f", {failed} failed" if failed else ""))
     return lines

@@ -19,6 +19,9 @@ import numpy as np
 
 from .skeleton import REST_OFFSETS, rest_joints
 
+# How a bake keys the root's location: "on" = the estimate, "inplace" = held at the rest position on
+# every frame, "off" = no location keys at all (the root keeps whatever location it has).
+KEY_MODES = ("on", "inplace", "off")
 FOOT_JOINTS = (10, 11)          # left_foot, right_foot (toe bases): the contact points
 LOWEST_JOINTS = (7, 8, 10, 11)  # ankles and feet: what stands on the floor
 DEFAULT_LOW, DEFAULT_HIGH = 0.5, 0.9

@@ -30,6 +30,9 @@ class SolvedTake:
     notes: list = field(default_factory=list)  # the recording's notes (damage, gaps, invalid samples), then ours
     seconds: dict = field(default_factory=dict)  # {"import": s, "solve": s}
     missing: object = None  # (T,) bool: frames made from a gap of the file's timestamps (no record), or None
+    trans: object = None  # (T,3) SMPL root translation (gaip_blender.root_motion), or None: in place
+    contact: object = None  # (T,2) foot contact probabilities, or None
+    translation_note: str = ""  # why trans is None although it was asked for ("" otherwise)
 
     def __len__(self):
         return int(self.pose.shape[0])
@@ -87,9 +90,11 @@ def _source_frames(num, fps_in, fps_out):
     return i0, i1, np.clip(x - i0, 0.0, 1.0)
 
 
-def solve_take(path, engine, mode="offline", sensor_map=None):
+def solve_take(path, engine, mode="offline", sensor_map=None, translation=True, floor=False):
     """Import one IMU file and solve it with `engine` (gaip_blender.engine.Engine) -> SolvedTake.
 
+    translation: estimate the root translation when the engine has a translation model (else
+    `trans` is None and `translation_note` says why); floor: keep the feet above the rest floor.
     Raises InputError (naming the file) for unreadable, uncalibrated or too short files.
     """
     from .importers import load_imu_file
@@ -109,7 +114,7 @@ def solve_take(path, engine, mode="offline", sensor_map=None):
         notes.append(f"resampled {len(rec)} frames at {rec.fps:g} fps to {len(ori)} at {engine.fps:g} fps")
     t1 = time.perf_counter()
     try:
-        sol = engine.solve(ori, acc, valid, mode=mode)
+        sol = engine.solve(ori, acc, valid, mode=mode, translation=translation, floor=floor)
     except InputError as exc:
         raise InputError(str(exc), path=path) from None
     t2 = time.perf_counter()
@@ -117,4 +122,7 @@ def solve_take(path, engine, mode="offline", sensor_map=None):
         notes.append(f"{int(sol.filled.sum())} invalid sensor samples held (see docs/baking.md)")
     return SolvedTake(path=str(path), name=take_name(path), fps=float(engine.fps), pose=sol.pose,
                       filled=sol.filled, mode=mode, source_fps=float(rec.fps), mapping=list(rec.mapping),
-                      notes=notes, seconds={"import": t1 - t0, "solve": t2 - t1}, missing=missing)
+                      notes=notes, seconds={"import": t1 - t0, "solve": t2 - t1}, missing=missing,
+                      trans=sol.trans, contact=sol.contact,
+                      translation_note=getattr(engine, "translation_note", "") if translation and sol.trans is None
+                      else "")

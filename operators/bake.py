@@ -18,6 +18,13 @@ MODE_ITEMS = (
      "Exactly what the live path would give: 20 past and 5 future frames per pose"),
 )
 NEW_ITEM = ('__NEW__', "New SMPL armature", "Create a 24-bone SMPL armature for the take(s)")
+# Root translation keys (gaip_blender.root_motion.KEY_MODES, docs/baking.md "Root translation").
+TRANSLATION_ITEMS = (
+    ('ON', "Moves through the scene", "Key the root's location from the estimated translation "
+     "(a model without a translation model bakes in place and says so)"),
+    ('INPLACE', "In place", "Key the root's location at its rest position on every frame"),
+    ('OFF', "No location keys", "Key rotations only; the root keeps whatever location it has"),
+)
 _target_items = []  # Blender keeps only pointers to enum strings: hold them here
 
 
@@ -44,7 +51,8 @@ def run_bake(op, context, paths, bvh_dir=None):
     wm.progress_begin(0, max(1, len(paths)))
     try:
         results, obj = baking.bake_files(context.scene, paths, engine, op.mode.lower(), target, op.scheme,
-                                         progress=lambda i, n, p: wm.progress_update(i), bvh_dir=bvh_dir)
+                                         progress=lambda i, n, p: wm.progress_update(i), bvh_dir=bvh_dir,
+                                         translation=op.translation.lower(), floor=op.floor)
     except GaipError as exc:  # the target armature is unusable: nothing was baked
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
@@ -59,6 +67,8 @@ def run_bake(op, context, paths, bvh_dir=None):
     for r in results:
         if r.ok and r.notes:  # dropped records, gaps, invalid samples: the user must see them
             op.report({'WARNING'}, f"{r.name}: " + "; ".join(r.notes))
+    for note in dict.fromkeys(r.translation_note for r in results if r.translation_note):
+        op.report({'INFO'}, note)  # "baked in place": once per run
     if obj is not None and any(not r.error for r in results):
         select_only(context, obj)
         context.scene.frame_set(context.scene.frame_start)
@@ -78,6 +88,10 @@ class BakeSettings:
     model_path: bpy.props.StringProperty(name="Model", subtype='FILE_PATH', default="",
                                          description="ONNX model with its .json card beside it "
                                                      "(empty: the shipped model)")
+    translation: bpy.props.EnumProperty(name="Root translation", items=TRANSLATION_ITEMS, default='ON')
+    floor: bpy.props.BoolProperty(name="Keep feet above the floor", default=False,
+                                  description="Never let a foot sink below the rest pose's floor "
+                                              "(off: heights come from the estimate alone)")
 
     def draw_settings(self, layout):
         layout.prop(self, "mode", expand=False)
@@ -85,6 +99,9 @@ class BakeSettings:
         if self.target == NEW_ITEM[0]:
             layout.prop(self, "scheme")
         layout.prop(self, "model_path")
+        layout.prop(self, "translation")
+        if self.translation == 'ON':
+            layout.prop(self, "floor")
 
 
 class GAIP_OT_import_imu_take(BakeSettings, bpy.types.Operator, ImportHelper):

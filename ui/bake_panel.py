@@ -22,7 +22,8 @@ def shipped_model_label():
         try:
             data = json.loads(Path(card).read_text(encoding="utf-8"))
             _card_cache.clear()
-            _card_cache[key] = f"Model {data.get('name', 'gaip')} {data.get('version', '?')}"
+            moves = "moves through the scene" if data.get("translation") else "in place (no translation model)"
+            _card_cache[key] = f"Model {data.get('name', 'gaip')} {data.get('version', '?')}, {moves}"
         except (OSError, ValueError):
             return "Model card unreadable", 'ERROR'
     return _card_cache[key], 'CHECKMARK'
@@ -51,7 +52,7 @@ class GAIP_PT_bake(bpy.types.Panel):
         if anim is not None and anim.action is not None and "gaip_mode" in anim.action:
             act = anim.action
             layout.label(text=f"{act.name}: {act['gaip_mode']}, {int(act.frame_range[1] - act.frame_range[0]) + 1}"
-                              " frames", icon='ACTION')
+                              f" frames, root {act.get('gaip_translation', 'off')}", icon='ACTION')
 
 
 CLASSES = (GAIP_PT_bake,)

@@ -2,6 +2,7 @@
 
   python -m gaip_blender bake INPUT... --out takes.blend [--mode online|offline] [--armature NAME|new]
          [--bvh-dir DIR] [--fbx-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
+         [--translation on|off|inplace] [--floor]
 
 INPUT: IMU files (.gtake, DIP-IMU .pkl, Xsens .mvnx, .csv) or folders searched for them. Each file
 becomes one Action named after it (its file name without extension) on one armature: `new` (default)
@@ -12,7 +13,10 @@ exports every baked take with Blender's own BVH exporter, --fbx-dir with its FBX
 a summary ends the run and the exit status is 1 if any file failed. The .blend is written atomically
 (temporary file, then rename) and not at all when no file could be baked. Bakes into one --out take
 turns through a lock file beside it (<out>.lock), and each keeps the Actions other bakes saved there
-meanwhile (blender/blend_file.py).
+meanwhile (blender/blend_file.py). --translation (default on): on = the root moves through the scene
+(estimated by the model's translation graph; a model without one bakes in place and says so once),
+inplace = the root's location keyed at its rest position, off = no location keys. --floor keeps the
+feet at or above the rest pose's floor (off by default: heights come from the estimate).
 """
 import sys
 import time
@@ -20,6 +24,7 @@ from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.importers import formats
+from gaip_mocap.gaip_blender.root_motion import KEY_MODES
 
 
 def add_arguments(parser):
@@ -36,6 +41,10 @@ def add_arguments(parser):
     parser.add_argument("--scheme", choices=("smpl", "smplx", "fbx"), default="smpl",
                         help="bone names of a new armature (default smpl)")
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    parser.add_argument("--translation", choices=KEY_MODES, default="on",
+                        help="root location keys: on = estimated (default), inplace = held at rest, off = none")
+    parser.add_argument("--floor", action="store_true",
+                        help="keep the feet at or above the floor (default: heights from the estimate)")
     parser.add_argument("--lock-timeout", type=float, default=120.0, metavar="SECONDS",
                         help="how long to wait for other writers of --out (default 120); after that the baked "
                              "takes are saved beside it and the run fails, naming that file")
@@ -97,14 +106,15 @@ def run(args):
         n = len(paths)
         results, obj = baking.bake_files(
             scene, paths, engine, args.mode, target, args.scheme, bvh_dir=args.bvh_dir,
-            progress=lambda i, total, p: print(f"[{i + 1}/{total}] {p}", flush=True))
+            progress=lambda i, total, p: print(f"[{i + 1}/{total}] {p}", flush=True),
+            translation=getattr(args, "translation", "on"), floor=getattr(args, "floor", False))
     except errors.GaipError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     fbx_dir = getattr(args, "fbx_dir", None)  # callers building args by hand may leave it out
     fbx_failed = export_fbx_all(ext, results, fbx_dir) if fbx_dir is not None else 0
     for line in baking.summary_lines(results)[:-1]:
-        print(line, file=sys.stdout if line.startswith("ok") else sys.stderr, flush=True)
+        print(line, file=sys.stdout if line.startswith(("ok", "note")) else sys.stderr, flush=True)
     baked = [r for r in results if not r.error]
     if baked:
         scene.frame_set(scene.frame_start)
@@ -121,8 +131,9 @@ def run(args):
                   "saved" + (", the existing file is unchanged" if args.out.is_file() else ""),
                   file=sys.stderr, flush=True)
             return 1
+        keyed = sorted({r.translation for r in baked})
         print(f"wrote {report.path}: {len(baked)} Action(s) on armature {arm_name!r}, mode {args.mode}, "
-              f"model {engine.card.get('version')}")
+              f"model {engine.card.get('version')}, translation {'/'.join(keyed)}")
         merged = report.appended["actions"]
         if merged:
             print(f"kept {len(merged)} Action(s) another bake saved meanwhile: {', '.join(merged)}")

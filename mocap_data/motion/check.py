@@ -1,12 +1,14 @@
 """Geometric check of the retargeter on one clip: segment directions, left/right, twist.
 
 Everything is measured on output frames that coincide in time with a source frame (every other
-frame of a 120 fps source), comparing SMPL FK (neutral offsets) after resampling to 60 fps with the
-source's own FK, both in SMPL axes.
+frame of a 120 fps source; within 5 % of a source frame, so a header's rounded Frame Time such as
+0.033333 still lines frames up), comparing SMPL FK (neutral offsets) after resampling to 60 fps with
+the source's own FK, both in SMPL axes. An empty array means nothing was compared.
 """
 import numpy as np
 
 from gaip_mocap.gaip_blender.fk import forward_kinematics
+from .anatomy import HINGES, Anatomy, hinge_cosines, judge_values
 from .framerate import true_fps
 from .geometry import angle_between, signed_angle
 from .resample import resample
@@ -21,8 +23,10 @@ SEGMENTS = {
     "neck": ((12, 15),),
 }
 PAIRS = ((1, 2), (4, 5), (7, 8), (16, 17), (18, 19), (20, 21))
-# twist: (SMPL joint whose global frame carries it, SMPL joint giving the source frame, bone a, bone b)
-TWISTS = {"forearm": ((18, 20, 18, 20), (19, 21, 19, 21)), "lower_leg": ((4, 4, 4, 7), (5, 5, 5, 8))}
+# twist: (SMPL joint whose global frame carries it, SMPL joint whose driver gives the source frame,
+# bone a, bone b)
+TWISTS = {"forearm": ((18, 18, 18, 20), (19, 19, 19, 21)), "lower_leg": ((4, 4, 4, 7), (5, 5, 5, 8))}
+SAME_FRAME = 0.05   # an output frame this close (in source frames) to a source frame is compared with it
 
 
 def _point(pos, j, idx=None):
@@ -46,7 +50,7 @@ def check_motion(src, smap, fps=60.0):
     local, trans = resample(res.local_rots, res.trans, src.fps, fps)
     g_out, p_out = forward_kinematics(local, trans)
     x = np.arange(local.shape[0]) * (src.fps / fps)
-    hit = np.abs(x - np.round(x)) < 1e-6
+    hit = np.abs(x - np.round(x)) < SAME_FRAME
     si = np.round(x[hit]).astype(int)
     g_out, p_out = g_out[hit], p_out[hit]
     g_src, p_src = res.src_glob[si], res.src_pos[si]
@@ -59,17 +63,10 @@ def check_motion(src, smap, fps=60.0):
             d_src = _point(p_src, b, idx) - _point(p_src, a, idx)
             errs.append(np.degrees(angle_between(d_out, d_src)))
         out[f"dir_{name}"] = np.concatenate(errs)
-    # anatomy, independent of the source's conventions: SMPL knees flex about +x and elbows about
-    # -y (left) / +y (right) in the palms-down T-pose; |cos| of the local axis with that axis
-    from gaip_mocap.gaip_blender.rotations import matrix_to_axis_angle
-    for name, specs in (("knee", ((4, 0), (5, 0))), ("elbow", ((18, 1), (19, 1)))):
-        vals = []
-        for j, ax in specs:
-            aa = matrix_to_axis_angle(local[hit][:, j])
-            n = np.linalg.norm(aa, axis=-1)
-            sel = n > np.radians(30)
-            vals.append(np.abs(aa[sel, ax]) / n[sel])
-        out[f"hinge_{name}"] = np.concatenate(vals)
+    # anatomy, independent of the source's conventions (mocap_data.motion.anatomy)
+    for name in HINGES:
+        out[f"hinge_{name}"] = hinge_cosines(local[hit], name)
+    out["anatomy"] = Anatomy(tuple(judge_values(n, out[f"hinge_{n}"]) for n in HINGES))
     swaps = 0
     for l, r in PAIRS:
         s_src = p_src[:, idx[l]] - p_src[:, idx[r]]
@@ -82,12 +79,12 @@ def check_motion(src, smap, fps=60.0):
     for name, specs in TWISTS.items():
         errs, ranges = [], []
         for jo, js, a, b in specs:
-            if idx[js] is None:
+            if res.drivers.get(js) is None:
                 continue
             axis = p_src[:, idx[b]] - p_src[:, idx[a]]
             ax0 = axis[0] / np.linalg.norm(axis[0])
             p0 = np.cross(ax0, [0.0, 1.0, 0.0] if abs(ax0[1]) < 0.9 else [1.0, 0.0, 0.0])
-            fs, fo = g_src[:, idx[js]], g_out[:, jo]
+            fs, fo = g_src[:, res.drivers[js]], g_out[:, jo]
             ps = fs @ (fs[0].T @ p0)
             po = fo @ (fo[0].T @ p0)
             errs.append(np.degrees(np.abs(signed_angle(ps, po, axis))))

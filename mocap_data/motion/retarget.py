@@ -56,6 +56,7 @@ class RetargetResult:
     ref_imu_max_deg: float = 0.0  # largest global rotation of an IMU joint in the reference pose
     src_glob: np.ndarray = None  # (T,J,3,3) source global rotations in SMPL axes (keep=True)
     src_pos: np.ndarray = None   # (T,J,3) source joint positions in SMPL axes, metres (keep=True)
+    drivers: dict = None         # SMPL joint -> source joint whose frame it follows
 
 
 def detect_units(src, smap, idx):
@@ -226,7 +227,7 @@ def retarget(src, smap, keep=False):
     trans = pelvis - REST_OFFSETS[0]
     res = RetargetResult(local_rots=local, trans=trans, fps=src.fps, axes=A, units_to_m=k,
                          stride_scale=s, reference=ref_name, smpl_index=idx,
-                         ref_imu_max_deg=ref_max)
+                         ref_imu_max_deg=ref_max, drivers=drivers)
     if keep:
         res.src_glob, res.src_pos = gw, pw
     return res
