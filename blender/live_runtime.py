@@ -26,6 +26,7 @@ class BoneConverter:
     def __init__(self, obj, amap):
         self.key = (obj.name, obj.data.name)
         self.rest_rots, self.frame, self.ancestors = amap.rest_rots, amap.frame, amap.ancestors
+        self.root, self.scale = amap.root, amap.scale
         order = {pb.name: i for i, pb in enumerate(obj.pose.bones)}
         self.index = np.array([order[n] for n in amap.names])
         self.n_bones = len(order)
@@ -40,6 +41,11 @@ class BoneConverter:
         if self.direct:
             return matrix_to_quat(self._left @ pose @ self._right)
         return blender_space.pose_bone_quaternions(pose[None], self.rest_rots, self.frame, self.ancestors)[0]
+
+    def root_location(self, trans):
+        """SMPL root translation (3,) -> the root pose bone's location (3,) (as a bake keys it)."""
+        return blender_space.root_bone_locations(np.asarray(trans, dtype=np.float64)[None], self.rest_rots[0],
+                                                 self.frame, self.scale)[0]
 
 
 class Runtime:
@@ -86,9 +92,11 @@ class Runtime:
                 self.session.pose_converter = self.converter
         return self.converter
 
-    def apply_pose(self, obj, pose, converted=None):
+    def apply_pose(self, obj, pose, converted=None, trans=None, translation="on"):
         """Set obj's pose bones to one SMPL pose (24,3,3); `converted` = LivePose.converted, used when
-        it was made by the current converter (no conversion on the main thread then)."""
+        it was made by the current converter (no conversion on the main thread then). translation
+        (root_motion.KEY_MODES): "on" moves the root to `trans` (held at rest while trans is None),
+        "inplace" holds it at rest, "off" leaves its location alone."""
         conv = self.bone_converter(obj)
         quats = converted[1] if converted is not None and converted[0] is conv else conv(pose)
         bones = obj.pose.bones
@@ -100,6 +108,9 @@ class Runtime:
         bones.foreach_get("rotation_quaternion", buf.reshape(-1))
         buf[conv.index] = quats
         bones.foreach_set("rotation_quaternion", buf.reshape(-1))
+        if translation != "off":
+            root = bones[conv.root]
+            root.location = conv.root_location(trans) if translation == "on" and trans is not None else (0.0, 0.0, 0.0)
         obj.update_tag()
 
 

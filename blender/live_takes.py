@@ -93,10 +93,12 @@ def finish_recording(context, rec):
     take = read_take(rec.path)
     n = min(len(take), len(rec.poses))
     sess_fps = take.fps
+    trans = getattr(rec, "trans", None)
     solved = SolvedTake(path=str(rec.path), name=item.name, fps=sess_fps, pose=rec.poses[:n],
                         filled=~take.valid[:n], mode="online", source_fps=sess_fps,
-                        notes=[f"{rec.missing_poses} poses held"] if rec.missing_poses else [])
-    action = baking.write_take_action(obj, solved)
+                        notes=[f"{rec.missing_poses} poses held"] if rec.missing_poses else [],
+                        trans=None if trans is None else trans[:n])
+    action = baking.write_take_action(obj, solved, translation=s.translation.lower())
     action["gaip_live"] = True
     item.action = action.name
     item.mode = "online"

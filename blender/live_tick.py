@@ -47,7 +47,7 @@ def tick(context=None):
         obj = rt.target_object()
         if obj is not None:
             try:
-                rt.apply_pose(obj, lp.pose, lp.converted)
+                rt.apply_pose(obj, lp.pose, lp.converted, getattr(lp, "trans", None), translation_mode(context))
             except Exception as exc:   # a renamed bone or a deleted armature must not kill the timer
                 rt.message = f"cannot pose {obj.name!r}: {exc}"
                 rt.target = ""
@@ -63,6 +63,15 @@ def tick(context=None):
             rt.message = "\n".join([st["instruction"]] + st["problems"]) if st["failed"] else st["instruction"]
         _redraw(context)
     return next_interval(rt.last_pose, sess.clock(), 1.0 / sess.fps)
+
+
+def translation_mode(context=None):
+    """The scene's live Root translation setting as a root_motion.KEY_MODES value ("on" by default)."""
+    scene = getattr(context, "scene", None) if context is not None else None
+    try:
+        return (scene or bpy.context.scene).gaip_live.translation.lower()
+    except AttributeError:   # no scene, or the extension's properties are not registered
+        return "on"
 
 
 def finish_failed_take(context, sess, rt):

@@ -95,11 +95,14 @@ class RootTracker:
     def reset(self):
         self.position = None
         self.prev_joints = None
+        self.origin = None  # (3,) or None: where the first frame's x, z start (a live stream restarting)
 
     def step(self, contact, velocity, joints):
         joints = np.asarray(joints, dtype=np.float64)
         if self.position is None:
             pos = start_translation(joints)
+            if self.origin is not None:
+                pos[[0, 2]] = np.asarray(self.origin, dtype=np.float64)[[0, 2]]
         else:
             v = fused_velocity(np.asarray(contact)[None], np.asarray(velocity)[None], joints[None], self.fps,
                                self.prev_joints, self.low, self.high)[0]

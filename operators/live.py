@@ -18,6 +18,7 @@ from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.skeleton import IMU_NAMES
 from ..gaip_blender.takefile import EXTENSION
 from ..blender import baking, live_runtime, live_tick
+from .bake import TRANSLATION_ITEMS
 from ..blender.live_takes import (finish_recording, next_take_path, port_specs, prefill_from_preferences,
                                   safe_name, settings, takes_folder, target_armature)
 from ..gaip_blender.devices import protocols
@@ -57,6 +58,12 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
                                          description="ONNX model with its card (empty: the shipped model)")
     target: bpy.props.PointerProperty(name="Armature", type=bpy.types.Object, poll=_is_armature,
                                       description="Armature the live pose and the takes' keys go to")
+    translation: bpy.props.EnumProperty(name="Root translation", items=TRANSLATION_ITEMS, default='ON',
+                                        description="Live preview, takes and their re-solves: the root moves "
+                                        "through the scene, stays in place, or gets no location keys")
+    floor: bpy.props.BoolProperty(name="Keep feet above the floor", default=False,
+                                  description="Never let a foot sink below the rest pose's floor (applies from "
+                                              "the next connect and to re-solves)")
     takes_dir: bpy.props.StringProperty(name="Takes folder", subtype='DIR_PATH',
                                         description="Where takes are written (empty: the preferences' take folder, "
                                         "else gaip_takes beside the .blend, or in Blender's user data folder "
@@ -132,7 +139,11 @@ class GAIP_OT_live_connect(bpy.types.Operator):
             engine = baking.get_engine(baking.preferred_model(s.model_path))
         except GaipError as exc:
             self.report({'WARNING'}, f"live preview is off (recording still works): {exc}")
-        sess = LiveSession(specs, engine=engine).start()
+        sess = LiveSession(specs, engine=engine)
+        sess.floor = s.floor
+        sess.start()
+        if engine is not None and engine.translation is None and s.translation == 'ON':
+            self.report({'INFO'}, f"live preview stays in place: {engine.translation_note}")
         sim = rt.simulator
         rt.reset()
         rt.session, rt.simulator = sess, sim
@@ -380,7 +391,8 @@ def rebake(op, context, mode):
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
-    res = baking.bake_file(context.scene, item.filepath, engine, mode.lower(), obj, item.action or item.name)
+    res = baking.bake_file(context.scene, item.filepath, engine, mode.lower(), obj, item.action or item.name,
+                           translation=s.translation.lower(), floor=s.floor)
     if res.error:
         op.report({'ERROR'}, res.error)
         return {'CANCELLED'}

@@ -77,6 +77,10 @@ class GAIP_PT_live(bpy.types.Panel):
         col.prop(s, "model_path")
         layout.prop(s, "target")
         row = layout.row(align=True)
+        row.prop(s, "translation", text="Root")
+        if s.translation == 'ON':
+            row.prop(s, "floor", text="", icon='VIEW_PERSPECTIVE', toggle=True)
+        row = layout.row(align=True)
         if sess is None:
             row.operator("gaip.live_connect", icon='PLUGIN')
             row.operator("gaip.live_simulator", icon='FILE_MOVIE')
@@ -94,6 +98,8 @@ class GAIP_PT_live(bpy.types.Panel):
             box.label(text="No model: live preview off", icon='ERROR')
         elif eng["errors"]:
             box.label(text=f"Engine errors: {eng['errors']} ({eng['last_error']})", icon='ERROR')
+        elif s.translation == 'ON' and sess.engine is not None and sess.engine.translation is None:
+            box.label(text="No translation model: the root stays in place", icon='INFO')
         cal = sess.calibration_status()
         box = layout.box()
         for text, icon in calibration_lines(cal):

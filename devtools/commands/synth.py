@@ -83,6 +83,8 @@ def write_take(motion, target, seed, realism, overwrite=False, source_file=None,
             "trimmed": [start, full - stop], "source_first_frame_60fps": start,
             "seed": seed, "noise": realism.as_dict(), "acc_difference_n": ACC_N,
             "site_offsets": site_offsets().tolist()}
+    if getattr(info, "anatomy", None) is not None:
+        meta["anatomy"] = info.anatomy.as_dict()
     target.parent.mkdir(parents=True, exist_ok=True)
     with TakeWriter(target, motion.fps, IMU_NAMES, calibration=identity_calibration(len(IMU_NAMES)),
                     metadata=meta, ground_truth=True, fsync_interval=0, overwrite=overwrite) as w:
@@ -100,6 +102,7 @@ def run(args):
         raise GaipError(f"the mocap readers (mocap_data.motion) are not available: {exc}") from None
     if args.skeleton_map is not None and not args.skeleton_map.is_file():
         raise InputError("skeleton map not found", path=args.skeleton_map)
+    from gaip_mocap.mocap_data.motion.anatomy import motion_warning as anatomy_warning
     jobs = plan(args.sources, args.out, iter_motion_files)
     failed = 0
     for i, (src, target) in enumerate(jobs, 1):
@@ -107,6 +110,9 @@ def run(args):
             if target.exists() and not args.overwrite:
                 raise InputError("take already exists (use --overwrite to replace it)", path=target)
             motion = load_smpl_motion(src, skeleton_map=args.skeleton_map, fps=60.0)
+            warn = anatomy_warning(motion)
+            if warn:
+                print(f"[{i}/{len(jobs)}] warning: {src}: {warn}", file=sys.stderr, flush=True)
             # a per-file seed that does not depend on which other files are in the run
             seed = (args.seed * 1_000_003 + zlib.crc32(src.name.encode())) % 2 ** 32
             T = write_take(motion, target, seed, realism, overwrite=args.overwrite, source_file=src)

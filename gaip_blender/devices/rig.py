@@ -304,10 +304,6 @@ class Rig:
     def latest_frame(self):
         return self._latest
 
-    def frames_since(self, index):
-        """Frames with index > `index` still kept (a consumer that polls)."""
-        return [f for f in list(self.frames) if f.index > index]
-
     def status(self):
         """One dict per sensor for a UI: connection, state, rate, age, drops, port counters."""
         asm = self.assembler

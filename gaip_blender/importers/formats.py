@@ -27,8 +27,3 @@ def file_glob():
 def listing():
     """'.gtake, .pkl, .mvnx, .csv' for messages."""
     return ", ".join(f.extension for f in FORMATS)
-
-
-def described():
-    """'GAIP take, DIP-IMU .pkl, ...' for help texts."""
-    return ", ".join(f"{f.label} {f.extension}" for f in FORMATS)

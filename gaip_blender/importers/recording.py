@@ -35,9 +35,6 @@ class ImuRecording:
                              "calibrate it (T-pose) before solving", path=self.path)
         return self.ori
 
-    def mapping_report(self):
-        return "\n".join(self.mapping)
-
 
 def check_fps(value, path, field="fps", line=None, what="frame rate"):
     """value as a float in [FPS_MIN, FPS_MAX] Hz, or an InputError naming the field."""

@@ -43,6 +43,7 @@ class LivePose:
     recording: bool       # the frame lies inside the take being recorded
     converted: tuple = None   # (converter, converter(pose)) when LiveSession.pose_converter was set
     engine_s: float = 0.0     # seconds the engine thread spent on it (calibrate, model, conversion)
+    trans: object = None      # (3,) root translation (SMPL trans, gaip_blender.root_motion), or None
 
 
 @dataclass
@@ -57,6 +58,7 @@ class Recording:
     calibrated: bool = False
     events: list = field(default_factory=list)  # rig events during the take (lost / connected)
     error: str = ""              # the take writer failed (disk full, ...): frames up to it are kept
+    trans: object = None         # (frames,3) online root translation, or None without a translation model
 
 
 class LiveSession:
@@ -89,6 +91,8 @@ class LiveSession:
         # optional callable(pose (24,3,3)) -> anything, run in the engine thread (e.g. the Blender
         # layer's bone quaternions, so the main thread only copies numbers into the armature)
         self.pose_converter = None
+        self.floor = False            # keep the feet above the floor in the live translation (next stream)
+        self._latest_trans = None     # the last root translation: a restarted stream continues from it
         self.engine_restarts = 0
         self.engine_errors = 0
         self.engine_last_error = ""
@@ -219,7 +223,7 @@ class LiveSession:
             writer = TakeWriter(path, self.fps, self.sensor_labels,
                                 calibration=None if cal is None else cal.to_dict(), metadata=meta)
             self._rec = {"path": path, "name": meta["name"], "first": -1, "last": -1, "frames": 0, "t0": None,
-                         "poses": {}, "error": "", "events_from": len(self.rig.events), "end": None}
+                         "poses": {}, "trans": {}, "error": "", "events_from": len(self.rig.events), "end": None}
             self._writer = writer
             self.take_error = ""
         return path
@@ -262,16 +266,17 @@ class LiveSession:
         except GaipError as exc:
             error = error or str(exc)
         writer.close()
-        poses, missing = None, 0
+        poses, missing, trans = None, 0, None
         if self.engine is not None and rec["frames"]:
             end = time.monotonic() + wait_s
             want = range(rec["first"], rec["first"] + rec["frames"])
             while time.monotonic() < end and not all(i in rec["poses"] for i in want):
                 time.sleep(0.005)
             poses, missing = self._take_poses(rec, want)
+            trans = self._take_trans(rec, want)
         events = [e for e in list(self.rig.events)[rec["events_from"]:]]
         return Recording(rec["path"], rec["name"], rec["frames"], rec["first"], poses, missing,
-                         self._calibration is not None, events, error)
+                         self._calibration is not None, events, error, trans=trans)
 
     @staticmethod
     def _take_poses(rec, frames):
@@ -287,6 +292,18 @@ class LiveSession:
                 missing += 1
             out.append(prev)
         return np.stack(out).astype(np.float32), missing
+
+    @staticmethod
+    def _take_trans(rec, frames):
+        """(frames,3) root translations, a frame without one holding the previous; None if none came."""
+        got = dict(rec["trans"])
+        if not got:
+            return None
+        prev, out = got[min(got)], []
+        for i in frames:
+            prev = got.get(i, prev)
+            out.append(prev)
+        return np.stack(out).astype(np.float64)
 
     # -- the assembler thread --------------------------------------------------------------------
     def _on_frame(self, frame):
@@ -359,7 +376,9 @@ class LiveSession:
             return
         t0 = time.perf_counter()
         if self._stream is None or cal is not self._stream_cal:
-            self._stream = self.engine.stream()
+            self._stream = self.engine.stream(floor=self.floor)
+            if getattr(self._stream, "tracker", None) is not None and self._latest_trans is not None:
+                self._stream.tracker.origin = self._latest_trans   # a restart continues where the root was
             self._stream_cal = cal
             self._stream_first = frame.index
         ori, acc = cal.apply(frame.quat, frame.acc)
@@ -370,6 +389,9 @@ class LiveSession:
             return
         idx = self._stream_first + stream.last_frame
         joints = None if stream.last_joints is None else stream.last_joints.copy()
+        trans = None if getattr(stream, "last_trans", None) is None else stream.last_trans.copy()
+        if trans is not None:
+            self._latest_trans = trans
         pose = pose.copy()
         conv, converted = self.pose_converter, None
         if conv is not None:
@@ -382,11 +404,13 @@ class LiveSession:
         for r in (rec, self._rec):
             if r is not None and r["first"] >= 0 and idx >= r["first"] and (r["end"] is None or idx <= r["end"]):
                 r["poses"][idx] = pose
+                if trans is not None:
+                    r["trans"][idx] = trans
                 in_take = True
         t_ready = self.clock()
         arrival = frame.newest_arrival()
         spent = time.perf_counter() - t0
-        self._latest_pose = LivePose(idx, pose, joints, arrival, t_ready, in_take, converted, spent)
+        self._latest_pose = LivePose(idx, pose, joints, arrival, t_ready, in_take, converted, spent, trans)
         self.engine_seconds.append(spent)
         if np.isfinite(arrival):
             self.ready_latency.append(t_ready - arrival)

@@ -17,6 +17,7 @@ from .clipinfo import ClipInfo, clip_info
 from .expmap import read_expmap
 from .framerate import true_fps
 from .maps import SkeletonMap, builtin_maps, load_map
+from .anatomy import judge as judge_anatomy
 from .resample import resample
 from .retarget import retarget
 from .detect import detect_map
@@ -39,6 +40,7 @@ class SmplMotion:
     skeleton_map: str = ""        # name of the map used
     reference: str = ""           # how the rest pose was found: "zero", "frame N" or "synthesized"
     extra: dict = field(default_factory=dict)
+    anatomy: object = None        # anatomy.Anatomy: do knees and elbows bend about SMPL's axes?
 
     @property
     def num_frames(self):
@@ -77,7 +79,8 @@ def load_smpl_motion(path, skeleton_map=None, fps=60.0):
     return SmplMotion(local_rots=local, trans=trans, fps=float(fps), name=info.name, source=info.source,
                       subject=info.subject, licence=info.licence, path=str(path), source_fps=src.fps,
                       skeleton_map=smap.name, reference=res.reference,
-                      extra={"axes": res.axes, "units_to_m": res.units_to_m, "stride_scale": res.stride_scale})
+                      extra={"axes": res.axes, "units_to_m": res.units_to_m, "stride_scale": res.stride_scale},
+                      anatomy=judge_anatomy(local))
 
 
 _SKIP = ("cmu-daz/standard.bvh",)  # the source's rest skeleton, not a take

@@ -88,7 +88,7 @@ class Anatomy:
             return ""
         what = "; ".join(f"{h.name}s bend about SMPL {h.axis} with median |cos| {h.median:.2f} (needs >= {MIN_COS})"
                          for h in bad)
-        return f"anatomy FAIL: {what}: a bone's twist is wrong, usually the rest pose"
+        return f"{what}: a bone's twist is wrong, usually the rest pose"
 
     def as_dict(self):
         return {"ok": self.ok, **{h.name: h.as_dict() for h in self.hinges}}
@@ -104,4 +104,10 @@ def warning(anatomy, reference=""):
     if anatomy.ok:
         return ""
     hint = f" (rest pose: {reference})" if reference else ""
-    return f"{anatomy.reason()}{hint}; {REST_HINT}"
+    return f"anatomy FAIL: {anatomy.reason()}{hint}; {REST_HINT}"
+
+
+def motion_warning(motion):
+    """warning() for an SmplMotion (its `anatomy` and `reference`); "" when it passes or was not judged."""
+    anatomy = getattr(motion, "anatomy", None)
+    return "" if anatomy is None else warning(anatomy, getattr(motion, "reference", ""))

@@ -330,3 +330,10 @@ def bvh_text(rig):
 def write_bvh(rig, path):
     path.write_text(bvh_text(rig), encoding="latin-1")
     return path
+
+
+def rest_rig(rig):
+    """One frame of `rig`'s skeleton with every channel zero: the original's T-pose, before conventions."""
+    m = rig.motion
+    eye = np.broadcast_to(np.eye(3), (1,) + m.local_rots.shape[1:]).copy()
+    return replace(rig, motion=replace(m, local_rots=eye, root_pos=m.root_pos[:1].copy()))
