@@ -70,4 +70,10 @@ def find_translation(pose_card, pose_card_path, has_joints, threads=1, override=
         return None, f"model {Path(pose_card_path).with_suffix('.onnx').name} {NO_TRANSLATION}"
     if not has_joints:
         return None, f"model {Path(pose_card_path).with_suffix('.onnx').name} {NO_JOINTS}"
-    return TranslationModel(path, default_card_path(path), threads), ""
+    model = TranslationModel(path, default_card_path(path), threads)
+    linked = pose_card.get(CARD_KEY, {}).get("sha256") if isinstance(pose_card.get(CARD_KEY), dict) else None
+    if override is None and linked and str(linked).lower() != str(model.card["sha256"]).lower():
+        raise ModelError(f"model card {pose_card_path} names {path.name} with sha256 {str(linked)[:12]}..., but "
+                         f"that graph's card says {str(model.card['sha256'])[:12]}...: link the translation graph "
+                         "again (python -m models.translation_export ... links it) or restore the shipped files.")
+    return model, ""

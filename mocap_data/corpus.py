@@ -5,6 +5,9 @@ CACHE/manifest.json  {"version": 1, "clips": [{"id", "file", "source", "subject"
 CACHE/clips/<id>.npz float32 ori (T,6,3,3), acc (T,6,3), pose (T,24,3,3) local, trans (T,3),
                      joints (T,24,3) FK positions (world, metres)
 
+Clips whose knees or elbows do not bend about SMPL's axes (mocap_data.motion.anatomy: a wrong rest
+pose or twist) are left out of training and listed in the manifest's "anatomy_excluded".
+
 Splits are by subject, never by frame: HDM05 -> "crosslab"; CMU subjects in VAL_SUBJECTS -> "val";
 everything else -> "train". VAL_SUBJECTS was chosen among subjects that cannot hide in the
 unlabelled cmu-expmap clips (which hold trials of CMU subjects 2, 3, 5, 6 and 7, found by matching
@@ -33,6 +36,8 @@ VAL_SUBJECTS = ("cmu:1", "cmu:94")
 ARRAYS = ("ori", "acc", "pose", "trans", "joints")
 CMU_LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu, NSF EIA-0196217): free for "
                "research and commercial use, not for resale")
+REACTIDLE_LICENCE = ("MIT: ReActIdle, Atxa Landa, Lazkano, Rodriguez, Rodriguez-Moreno, Irigoien 2025 "
+                     "(github.com/Enekoassets/ReActIdle, (c) 2025 RSAIT)")
 HDM05_LICENCE = ("CC BY-SA 3.0: HDM05, Mueller, Roeder, Clausen, Eberhardt, Krueger, Weber, "
                  "Universitaet Bonn 2007")
 SKIP_FILES = {"cmu-daz/standard.bvh": "the source's rest skeleton, not a clip"}
@@ -65,11 +70,15 @@ def describe(rel, motion=None):
     elif source == "hdm05":
         m = re.match(r"HDM_([a-z]+)_", name)
         subject = f"hdm05:{m.group(1)}" if m else None
+    elif source == "reactidle":  # NNN_acted / NNN_genuine: NNN is the performer, the same in both folders
+        m = re.match(r"(\d+)_", name)
+        subject = f"reactidle:{int(m.group(1))}" if m else None
     if subject is None:
         subject = (getattr(motion, "subject", "") or (parts[-2] if len(parts) > 1 else name))
     licence = getattr(motion, "licence", "") or ""
     if not licence or licence == "unknown":
-        licence = CMU_LICENCE if source.startswith("cmu") else HDM05_LICENCE if source == "hdm05" else "unknown"
+        licence = (CMU_LICENCE if source.startswith("cmu") else HDM05_LICENCE if source == "hdm05"
+                   else REACTIDLE_LICENCE if source == "reactidle" else "unknown")
     return source or "user", subject, licence
 
 
@@ -95,6 +104,14 @@ def code_version():
 
 
 # ---------------------------------------------------------------- one clip
+class AnatomyExcluded(InputError):
+    """A clip that fails the anatomy verdict; it is left out of training, not counted as a failure."""
+
+    def __init__(self, message, anatomy, reference="", path=None):
+        super().__init__(message, path=path)
+        self.anatomy, self.reference = anatomy, reference
+
+
 STEP_LIMIT_DEG = 30.0   # a joint turning more than this in one 60 fps frame (1800 deg/s) is a jump
 TRANS_LIMIT_M = 0.15    # the root moving more than this in one frame (9 m/s) is a jump
 EDGE_SEARCH = 15        # frames (0.25 s) searched for jumps at each end; later jumps are kept and reported
@@ -265,7 +282,7 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
               file=stream, flush=True)
     sizes = [p.stat().st_size for p, _ in files]
     progress = Progress(len(files), stream, every=every)
-    clips, work, built, reused, failures = [], 0, 0, 0, 0
+    clips, work, built, reused, failures, excluded = [], 0, 0, 0, 0, []
     for i, ((path, rel), size) in enumerate(zip(files, sizes), 1):
         cid = clip_id(rel)
         st = path.stat()
@@ -281,6 +298,11 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
             try:
                 entry = _build_one(path, rel, cid, out, loader, mirror, st, version)
                 built += 1
+            except AnatomyExcluded as exc:
+                excluded.append({"file": rel, "reason": exc.anatomy.reason(), "reference": exc.reference,
+                                 "anatomy": exc.anatomy.as_dict()})
+                print(f"left out of training {rel}: {exc}", file=stream, flush=True)
+                entry = None
             except Exception as exc:  # one bad clip must not stop a corpus build
                 failures += not isinstance(exc, GaipError)
                 reason = str(exc) if isinstance(exc, GaipError) else f"{type(exc).__name__}: {exc}"
@@ -300,7 +322,7 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
     manifest = {"version": VERSION, "code_version": version, "root": str(root.resolve()), "val_subjects": list(VAL_SUBJECTS),
                 "mirror": bool(mirror), "include_deepmimic": bool(include_deepmimic),
                 "built": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "clips": clips, "skipped": skipped,
-                "totals": totals(clips)}
+                "anatomy_excluded": excluded, "totals": totals(clips)}
     tmp = out / "manifest.json.tmp"
     tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
     os.replace(tmp, out / "manifest.json")
@@ -310,6 +332,10 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
 
 def _build_one(path, rel, cid, out, loader, mirror, st, version):
     motion = loader(path)
+    anatomy = getattr(motion, "anatomy", None)  # set by load_smpl_motion; test loaders may not judge
+    if anatomy is not None and not anatomy.ok:
+        from .motion.anatomy import motion_warning
+        raise AnatomyExcluded(motion_warning(motion), anatomy, getattr(motion, "reference", ""), path=path)
     if abs(float(motion.fps) - 60.0) > 1e-6:
         raise InputError(f"loader returned {motion.fps} fps, the cache is 60 fps", path=path)
     local, trans = np.asarray(motion.local_rots), np.asarray(motion.trans)

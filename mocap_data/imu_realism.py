@@ -2,6 +2,11 @@
 
 Each effect draws from its own Generator spawned from the caller's seed in a fixed order, so turning
 one effect on or off never changes the random numbers of another.
+
+Mounting: `mount_deg` draws a normal rotation vector per sensor (std per axis); `mount_min_deg` /
+`mount_max_deg` instead turn each sensor about a random axis by an angle uniform in [min, max] (the
+`field` preset: straps 10-20 degrees off, which a calibration must remove; see
+mocap_data.calibration_synth). The two forms exclude each other.
 """
 from dataclasses import asdict, dataclass, fields
 
@@ -24,6 +29,16 @@ class Realism:
     mount_deg: float = 0.0      # constant sensor-to-bone mounting rotation, std per axis, degrees
     site_cm: float = 0.0        # constant site misplacement on the bone, std per axis, cm
     jitter_ms: float = 0.0      # sample-time jitter per frame and sensor, std, milliseconds
+    mount_min_deg: float = 0.0  # mounting rotation about a random axis, angle uniform in [min, max] degrees
+    mount_max_deg: float = 0.0  # (0: off; excludes mount_deg)
+
+    def __post_init__(self):
+        if self.mount_max_deg and self.mount_deg:
+            raise InputError("give either mount (std per axis) or mount_min/mount_max (angle range), not both",
+                             field="--noise")
+        if self.mount_min_deg > self.mount_max_deg:
+            raise InputError(f"mount_min {self.mount_min_deg:g} is above mount_max {self.mount_max_deg:g}",
+                             field="--noise")
 
     def active(self):
         return any(getattr(self, f.name) for f in fields(self))
@@ -33,15 +48,20 @@ class Realism:
 
     @classmethod
     def parse(cls, spec):
-        """'none', a preset name, or 'key=value,...' with keys acc, ori, bias, mount, site, jitter."""
+        """'none', a preset name, or 'key=value,...' with keys acc, ori, bias, mount, site, jitter,
+        mount_min, mount_max; 'PRESET,key=value,...' starts from a preset."""
         spec = (spec or "none").strip()
         if spec in PRESETS:
             return cls(**PRESETS[spec])
         short = {"acc": "acc_noise", "ori": "ori_noise_deg", "bias": "acc_bias",
-                 "mount": "mount_deg", "site": "site_cm", "jitter": "jitter_ms"}
+                 "mount": "mount_deg", "site": "site_cm", "jitter": "jitter_ms",
+                 "mount_min": "mount_min_deg", "mount_max": "mount_max_deg"}
         names = {f.name for f in fields(cls)}
         values = {}
-        for item in spec.split(","):
+        items = spec.split(",")
+        if items[0].strip() in PRESETS:
+            values.update(PRESETS[items.pop(0).strip()])
+        for item in items:
             key, sep, val = item.partition("=")
             key = short.get(key.strip(), key.strip())
             if not sep or key not in names:
@@ -60,7 +80,12 @@ PRESETS = {
     "none": {},
     "light": dict(acc_noise=0.05, ori_noise_deg=0.5, acc_bias=0.05, mount_deg=3, site_cm=1, jitter_ms=1),
     "realistic": dict(acc_noise=0.15, ori_noise_deg=1.0, acc_bias=0.2, mount_deg=8, site_cm=3, jitter_ms=3),
+    # a session as performed: realistic sensors strapped on 10-20 degrees off; meant to be calibrated
+    # (`evaluate --noise field` calibrates unless --no-calibrate)
+    "field": dict(acc_noise=0.15, ori_noise_deg=1.0, acc_bias=0.2, mount_min_deg=10, mount_max_deg=20,
+                  site_cm=3, jitter_ms=3),
 }
+CALIBRATED_PRESETS = ("field",)
 
 
 def effect_rngs(rng):
@@ -70,6 +95,17 @@ def effect_rngs(rng):
 
 def _small_rotations(gen, std_deg, shape):
     return R.axis_angle_to_matrix(gen.normal(scale=np.radians(std_deg), size=shape + (3,)))
+
+
+def mounting_rotations(gen, realism, n):
+    """(n,3,3) constant sensor-to-bone offsets of `realism` (the bone's orientation times this is the
+    sensor's), from the effect's own generator."""
+    if realism.mount_max_deg:
+        axis = gen.normal(size=(n, 3))
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        angle = np.radians(gen.uniform(realism.mount_min_deg, realism.mount_max_deg, size=(n, 1)))
+        return R.axis_angle_to_matrix(axis * angle)
+    return _small_rotations(gen, realism.mount_deg, (n,))
 
 
 def _jitter(ori, acc, gen, std_frames):
@@ -95,8 +131,8 @@ def apply_realism(global_rots, positions, fps, realism, rng=None, offsets=REST_O
     ori = global_rots[:, list(IMU_JOINTS)].copy()
     if realism.jitter_ms and T >= 2:
         ori, acc = _jitter(ori, acc, g["jitter"], realism.jitter_ms / 1000.0 * fps)
-    if realism.mount_deg:
-        ori = ori @ _small_rotations(g["mount"], realism.mount_deg, (S,))[None]
+    if realism.mount_deg or realism.mount_max_deg:
+        ori = ori @ mounting_rotations(g["mount"], realism, S)[None]
     if realism.ori_noise_deg:
         ori = ori @ _small_rotations(g["ori_noise"], realism.ori_noise_deg, (T, S))
     if realism.acc_bias:
@@ -105,3 +141,8 @@ def apply_realism(global_rots, positions, fps, realism, rng=None, offsets=REST_O
     if realism.acc_noise:
         acc = acc + g["acc_noise"].normal(scale=realism.acc_noise, size=acc.shape)
     return ori, acc
+
+
+def wants_calibration(spec):
+    """Does a --noise spec name a preset that is meant to be calibrated (CALIBRATED_PRESETS)?"""
+    return (spec or "").split(",")[0].strip() in CALIBRATED_PRESETS

@@ -2,7 +2,8 @@
 turned into per-frame arrays the losses need, and a resumable window sampler.
 
 Per clip (float32): ori (T,6,3,3), acc (T,6,3) as in the cache; rel_rot (T,15,3,3) = R_root^T G_j of
-the 15 reduced joints; rel_pos (T,23,3) = R_root^T (p_j - p_root) of the 23 non-root joints.
+the 15 reduced joints; rel_pos (T,23,3) = R_root^T (p_j - p_root) of the 23 non-root joints; pose and
+trans (what models/augment.py rebuilds augmented windows from).
 """
 import json
 from pathlib import Path
@@ -64,6 +65,8 @@ def prepare(clip):
     rel_pos = np.einsum("tij,tnj->tni", root_t, joints[:, 1:] - joints[:, :1])
     out = {"ori": clip["ori"], "acc": clip["acc"], "rel_rot": rel_rot, "rel_pos": rel_pos,
            "pose": pose}
+    if "trans" in clip:
+        out["trans"] = clip["trans"]
     out = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in out.items()}
     if not all(np.isfinite(out[k]).all() for k in ("ori", "acc")):
         raise InputError("non-finite sensor data", path=clip.get("file", clip.get("id")))
@@ -73,10 +76,12 @@ def prepare(clip):
 
 class WindowSampler:
     """Windows of `window` frames every `step` frames (plus one flush with each clip's end), shuffled
-    per epoch from (seed, epoch); state() / load_state() make it resumable."""
+    per epoch from (seed, epoch); state() / load_state() make it resumable. augment: a
+    models.augment.Augment (or None): each window's effects are drawn from (seed, epoch, position)."""
 
-    def __init__(self, clips, window, step, batch, seed):
+    def __init__(self, clips, window, step, batch, seed, augment=None):
         self.clips, self.window, self.batch, self.seed = clips, window, batch, seed
+        self.augment = augment
         self.index = []
         for c, clip in enumerate(clips):
             n = len(clip["ori"])
@@ -106,8 +111,18 @@ class WindowSampler:
             self.epoch, self.pos = self.epoch + 1, 0
             self._perm()
         pick = [self.index[i] for i in self.order[self.pos:self.pos + self.batch]]
+        first = self.pos
         self.pos += self.batch
+        if self.augment is not None:
+            return self._augmented(pick, first)
         return collate(self.clips, pick, self.window)
+
+    def _augmented(self, pick, first):
+        from .augment import augmented_window, window_rng
+        wins = [augmented_window(self.clips[c], s, self.window, self.augment,
+                                 window_rng(self.seed, self.epoch, first + i))[0]
+                for i, (c, s) in enumerate(pick)]
+        return {k: torch.from_numpy(np.stack([w[k] for w in wins])) for k in KEYS}
 
 
 KEYS = ("ori", "acc", "rel_rot", "rel_pos")

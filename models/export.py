@@ -189,6 +189,9 @@ def main(argv=None):
     if args.card_only and card_path.is_file():      # keep the record of the command that wrote the .onnx
         old = json.loads(card_path.read_text()).get("export", {})
         extra["export"]["onnx_written_by"] = old.get("onnx_written_by", old.get("command"))
+    if card_path.is_file() and json.loads(card_path.read_text()).get("translation"):
+        # the translation graph this card names stays named (models/translation_export.py links it)
+        extra["translation"] = json.loads(card_path.read_text())["translation"]
     write_card(out, card_path, version=args.version, name="gaip", fps=IO_SPEC["fps"], **extra)
     if not args.no_metrics:
         from .evaluate import evaluate, manifest_summary

@@ -2,6 +2,7 @@
 
     python -m models.train --config models/configs/cpu.json [--out runs/cpu] [--cache DIR]
                            [--synthetic N] [--steps N] [--fresh] [--budget-min M]
+                           [--checkpoint PATH] [--resume]
 
 Two phases (paper §4.1.3): "pretrain" trains R_l, R_a and R_p each on its own loss (L_l, L_a, L_rot)
 with ground-truth inputs plus Gaussian noise (sigma noise_leaf on R_a's leaf positions, noise_pos on
@@ -10,8 +11,17 @@ over the three is the same as three separate runs on the same batches. "joint" c
 L_l + L_a + L_rot + L_pos + adv_weight * L_adv, with D_p updated (L_D) only every d_every-th step.
 Checkpoints (last.pt, best.pt by validation position error) make a killed run resume where it left
 off: rerun the same command. Logs: train.csv, val.csv, run.json in the output folder.
+The output folder (runs/, not in git) does not survive a fresh machine; --checkpoint PATH (or
+train.checkpoint: a path, or true for models/checkpoints/<name>.pt) keeps one more copy of the
+resumable state at every checkpoint, meant to be committed: last.pt's content plus the best weights
+and both logs. A run resumes from whichever of last.pt and that copy is further on and rebuilds
+best.pt and the logs from the copy when the output folder lacks them. --resume insists on resuming
+(an error when neither exists, instead of a fresh start).
 train.init_prune_from (a checkpoint of a wider GRU cascade): a fresh run starts from that model's most
 used units (models/prune.py) instead of random weights; pretrain_steps 0 then fine-tunes jointly.
+train.init_from (a checkpoint of the same architecture, e.g. the shipped model recovered from its .onnx by
+models/recover.py): a fresh run starts from its weights (and its discriminator, if it has one).
+"augment" (models/augment.py): realism, time warp and body size drawn per training window.
 With a wall-clock budget (train.budget_s or --budget-min) the run stops when the budget is spent and
 the schedule follows time instead of steps: pretrain gets the share pretrain_steps / (pretrain_steps +
 joint_steps) of the budget, and each phase's cosine learning rate runs over its share (peer comparisons).
@@ -242,6 +252,35 @@ def save_atomic(obj, path):
     os.replace(tmp, path)
 
 
+def repo_checkpoint_path(cfg, cli_path=None):
+    """--checkpoint PATH, else train.checkpoint (a path, or true: models/checkpoints/<name>.pt), else None."""
+    want = cli_path if cli_path is not None else cfg["train"].get("checkpoint")
+    if want is True:
+        want = Path("models") / "checkpoints" / f"{cfg['name']}.pt"
+    return Path(want) if want else None
+
+
+def latest_checkpoint(paths, dev):
+    """(state, path) of the existing checkpoint with the most steps, or (None, None)."""
+    found = []
+    for p in paths:
+        if p is not None and Path(p).exists():
+            found.append((torch.load(p, map_location=dev, weights_only=False), Path(p)))
+    if not found:
+        return None, None
+    return max(found, key=lambda sp: sp[0]["step"])
+
+
+def restore_run_folder(st, out_dir, cfg):
+    """After a resume from the repository copy on a fresh machine: best.pt and the logs it carries."""
+    for name, text in (st.get("logs") or {}).items():
+        if text is not None and not (out_dir / name).exists():
+            (out_dir / name).write_text(text)
+    if st.get("best_model") is not None and not (out_dir / "best.pt").exists():
+        save_atomic({"cfg": st["cfg"], "step": st["best_step"], "model": st["best_model"], "best": st["best"],
+                     "restored_from_copy": True}, out_dir / "best.pt")
+
+
 def load_data(cfg, args):
     dc = cfg["data"]
     if args.synthetic:
@@ -269,7 +308,14 @@ def _train(argv=None):
                     help="wall-clock training budget in minutes (sets train.budget_s; schedule by time)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config entry, e.g. model.use_sgc=false (ablations); JSON values")
+    ap.add_argument("--checkpoint", metavar="PATH",
+                    help="also keep the resumable state here (meant for the repository, e.g. "
+                         "models/checkpoints/NAME.pt; default: train.checkpoint)")
+    ap.add_argument("--resume", action="store_true",
+                    help="resume from OUT/last.pt or the --checkpoint copy; fail if there is neither")
     args = ap.parse_args(argv)
+    if args.resume and args.fresh:
+        raise SystemExit("--resume and --fresh contradict each other")
 
     cfg = apply_overrides(load_config(args.config), args.set)
     if args.budget_min is not None:
@@ -284,7 +330,9 @@ def _train(argv=None):
     t_load = time.time()
     train_clips, val_clips, data_src = load_data(cfg, args)
     dc = cfg["data"]
-    sampler = WindowSampler(train_clips, dc["window"], dc["step"], dc["batch"], cfg["seed"])
+    from .augment import Augment
+    augment = Augment.from_config(cfg.get("augment"))
+    sampler = WindowSampler(train_clips, dc["window"], dc["step"], dc["batch"], cfg["seed"], augment=augment)
     vb = val_windows(val_clips, dc.get("val_window", 256), dc.get("val_max_windows", 64))
     frames = sum(len(c["ori"]) for c in train_clips)
     print(f"[{cfg['name']}] data {data_src}: {len(train_clips)} train clips, {frames} frames "
@@ -308,8 +356,14 @@ def _train(argv=None):
 
     step, elapsed0, best = 0, 0.0, float("inf")
     ckpt = out_dir / "last.pt"
-    if ckpt.exists() and not args.fresh:
-        st = torch.load(ckpt, map_location=dev, weights_only=False)
+    keep = repo_checkpoint_path(cfg, args.checkpoint)
+    st, st_path = (None, None) if args.fresh else latest_checkpoint([ckpt, keep], dev)
+    if st is None and args.resume:
+        raise SystemExit(f"--resume: no checkpoint at {ckpt}" + (f" or {keep}" if keep else ""))
+    best_state, best_step = None, None
+    if st is not None:
+        if st_path == keep and st["cfg"].get("name") != cfg["name"]:
+            raise SystemExit(f"{st_path} is a checkpoint of {st['cfg'].get('name')!r}, not {cfg['name']!r}")
         model.load_state_dict(st["model"])
         opt_g.load_state_dict(st["opt_g"])
         if disc is not None:
@@ -321,7 +375,16 @@ def _train(argv=None):
             torch.cuda.set_rng_state_all([t.cpu() for t in st["cuda_rng"]])
         step, elapsed0, best = st["step"], st["elapsed_s"], st["best"]
         pre_end = st.get("pre_end")
-        print(f"[{cfg['name']}] resumed from {ckpt} at step {step}", flush=True)
+        best_state, best_step = st.get("best_model"), st.get("best_step")
+        restore_run_folder(st, out_dir, cfg)
+        print(f"[{cfg['name']}] resumed from {st_path} at step {step}", flush=True)
+    elif tc.get("init_from"):       # a fresh run that starts from a checkpoint's weights (models.recover)
+        init = torch.load(tc["init_from"], map_location=dev, weights_only=False)
+        model.load_state_dict(init["model"])
+        if disc is not None and init.get("disc") is not None:
+            disc.load_state_dict(init["disc"])
+        print(f"[{cfg['name']}] starts from the weights of {tc['init_from']}"
+              + ("" if disc is None or init.get("disc") is not None else " (a fresh discriminator)"), flush=True)
     elif tc.get("init_prune_from"):
         from .prune import prune_checkpoint, scoring_windows
         pruned, disc_state = prune_checkpoint(tc["init_prune_from"], cfg["model"],
@@ -348,12 +411,18 @@ def _train(argv=None):
     signal.signal(signal.SIGINT, on_signal)
 
     def checkpoint(path=ckpt):
-        save_atomic({"cfg": cfg, "step": step, "model": model.state_dict(), "opt_g": opt_g.state_dict(),
-                     "disc": disc.state_dict() if disc else None,
-                     "opt_d": opt_d.state_dict() if opt_d else None, "sampler": sampler.state(),
-                     "torch_rng": torch.get_rng_state(), "elapsed_s": elapsed,
-                     "cuda_rng": torch.cuda.get_rng_state_all() if dev.type == "cuda" else None,
-                     "best": best, "pre_end": pre_end}, path)
+        state = {"cfg": cfg, "step": step, "model": model.state_dict(), "opt_g": opt_g.state_dict(),
+                 "disc": disc.state_dict() if disc else None,
+                 "opt_d": opt_d.state_dict() if opt_d else None, "sampler": sampler.state(),
+                 "torch_rng": torch.get_rng_state(), "elapsed_s": elapsed,
+                 "cuda_rng": torch.cuda.get_rng_state_all() if dev.type == "cuda" else None,
+                 "best": best, "pre_end": pre_end, "best_model": best_state, "best_step": best_step}
+        save_atomic(state, path)
+        if keep is not None and path == ckpt:    # the copy that outlives the run folder
+            keep.parent.mkdir(parents=True, exist_ok=True)
+            logs = {n: (out_dir / n).read_text() if (out_dir / n).exists() else None
+                    for n in ("train.csv", "val.csv")}
+            save_atomic({**state, "logs": logs, "device": str(dev)}, keep)
 
     model.train()
     t0, elapsed = time.time(), elapsed0
@@ -402,7 +471,8 @@ def _train(argv=None):
             print(f"[{cfg['name']}] val step {step}: ang {v['val_ang_deg']:.2f} deg, "
                   f"pos {v['val_pos_cm']:.2f} cm, rot {v['val_rot']:.4g}", flush=True)
             if phase == "joint" and v["val_pos_cm"] < best:
-                best = v["val_pos_cm"]
+                best, best_step = v["val_pos_cm"], step
+                best_state = {k: t.detach().cpu().clone() for k, t in model.state_dict().items()}
                 checkpoint(out_dir / "best.pt")
         if step % tc["ckpt_every"] == 0 or last or step == n_pre:
             checkpoint()

@@ -14,6 +14,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,8 @@ def export_onnx(graph, out_path):
     acc = torch.zeros(2, 30, 6, 3)
     joints = torch.zeros(2, 30, 24, 3)
     dyn = {0: "B", 1: "T"}
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():  # the legacy exporter's deprecation and GRU tracer notes
+        warnings.simplefilter("ignore")                   # (parity at batch 1 and 2 is checked after export)
         torch.onnx.export(graph, (ori, acc, joints), str(out_path), input_names=["ori", "acc", "joints"],
                           output_names=["contact", "velocity"], opset_version=OPSET,
                           dynamic_axes={k: dyn for k in ("ori", "acc", "joints", "contact", "velocity")},

@@ -105,7 +105,7 @@ class BakeSettings:
 
 
 class GAIP_OT_import_imu_take(BakeSettings, bpy.types.Operator, ImportHelper):
-    """Bake six-IMU recordings (GAIP take, DIP-IMU .pkl, Xsens MVNX, CSV) to one Action per take"""
+    bl_description = f"Bake six-IMU recordings ({formats.listing()}) to one Action per take"
     bl_idname = "gaip.import_imu_take"
     bl_label = "Import IMU take (GAIP)"
     bl_options = {'REGISTER', 'UNDO'}

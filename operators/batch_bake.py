@@ -5,12 +5,13 @@ from pathlib import Path
 import bpy
 
 from ..gaip_blender.errors import GaipError
+from ..gaip_blender.importers import formats
 from ..blender import baking, blend_file
 from .bake import BakeSettings, run_bake
 
 
 class GAIP_OT_batch_bake_folder(BakeSettings, bpy.types.Operator):
-    """Bake every IMU file (.gtake, .pkl, .mvnx, .csv) in a folder, one Action per file"""
+    bl_description = f"Bake every IMU file ({formats.listing()}) in a folder, one Action per file"
     bl_idname = "gaip.batch_bake_folder"
     bl_label = "Batch bake folder (GAIP)"
     bl_options = {'REGISTER', 'UNDO'}

@@ -16,6 +16,7 @@ import bpy
 
 from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.skeleton import IMU_NAMES
+from ..gaip_blender.importers import formats
 from ..gaip_blender.takefile import EXTENSION
 from ..blender import baking, live_runtime, live_tick
 from .bake import TRANSLATION_ITEMS
@@ -40,7 +41,7 @@ def _is_armature(self, obj):
 
 class GAIP_PG_take(bpy.types.PropertyGroup):
     name: bpy.props.StringProperty(name="Take")
-    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH', description="The take file (.gtake)")
+    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH', description=f"The take file ({EXTENSION})")
     frames: bpy.props.IntProperty(name="Frames", description="Frames in the take file")
     action: bpy.props.StringProperty(name="Action", description="Action holding the take's keys (empty: none yet)")
     mode: bpy.props.StringProperty(name="Keys", description="online (live) or offline (re-solved)")
@@ -82,7 +83,8 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
     hold_alignment: bpy.props.EnumProperty(name="Held sensor", items=ALIGNMENT_ITEMS, default='model',
                                             description="How the pelvis sensor is held during the heading hold")
     sim_take: bpy.props.StringProperty(name="Simulator take", subtype='FILE_PATH',
-                                       description="IMU file the simulator streams (calibrated .gtake etc.)")
+                                       description=f"IMU file the simulator streams (a calibrated {EXTENSION} or any of "
+                                       f"{formats.listing()})")
     takes: bpy.props.CollectionProperty(type=GAIP_PG_take, description="Takes recorded or found in the takes folder")
     takes_index: bpy.props.IntProperty(name="Take", default=-1, description="The selected take")
 

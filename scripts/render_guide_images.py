@@ -8,6 +8,7 @@ the guide true. --quick renders tiny images (for the test); the default size kee
 """
 import argparse
 import importlib
+import importlib.util
 import math
 import os
 import sys
@@ -26,6 +27,7 @@ IMAGES = {
     "sensor-placement": "where the six IMUs go, on the mannequin",
     "example-take": "poses of the example take on the mannequin",
     "retarget-mixamo": "a take on SMPL, a Mixamo-style rig at rest (arms down) and retargeted",
+    "walk-trail": "baked walks from above: the root's trail beside the ground truth (matplotlib)",
 }
 SIZE = (560, 320)
 QUICK_SIZE = (112, 64)
@@ -277,8 +279,19 @@ def img_retarget_mixamo(r, out):
     return r.render(scene, out)
 
 
+def img_walk_trail(r, out):
+    """scripts/render_translation_trail.py (matplotlib, the same size as the renders)."""
+    importlib.import_module("gaip_mocap.blender.baking")
+    spec = importlib.util.spec_from_file_location("render_translation_trail",
+                                                  ROOT / "scripts" / "render_translation_trail.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.render(r.bpy, r.ext, out, r.size)
+
+
 RENDER = {"armature-mannequin": img_armature_mannequin, "sensor-placement": img_sensor_placement,
-          "example-take": img_example_take, "retarget-mixamo": img_retarget_mixamo}
+          "example-take": img_example_take, "retarget-mixamo": img_retarget_mixamo,
+          "walk-trail": img_walk_trail}
 
 
 def main(argv=None):

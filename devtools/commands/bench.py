@@ -17,7 +17,11 @@ built from the card's config (models/configs/cpu.json without a model) and expor
 and the engine figures are measured on that export, so both sides always run identical weights.
 Input motion: the example take, played forwards and backwards to the needed length.
 JSON (--json): offline_fps, offline_ref_fps, online_p50_ms, online_p99_ms, online_ref_p99_ms,
-keys_per_s, keys_ref_per_s, bake_10min_s.
+keys_per_s, keys_ref_per_s, bake_10min_s. Root translation: when the model has a translation graph
+(gaip_blender.translation), the online latency (2) and the 10-minute bake (4) include it (a push runs
+both graphs and the fusion; the bake keys the root's location too), and the JSON adds translation (1 or
+0), offline_translation_fps (engine.solve with translation, the bake's call), online_pose_only_p99_ms
+(the same stream without translation) and bake_10min_translation (1 when the bake keyed the estimate).
 """
 import json
 import tempfile
@@ -77,7 +81,8 @@ def load_sides(model_path, workdir, log):
     onnx_path = export_onnx(graph, Path(workdir) / "bench.onnx", lean=True)  # as models.export ships it
     from gaip_mocap.gaip_blender.model_card import write_card
     write_card(onnx_path, version="bench-export")
-    engine_b = Engine(onnx_path, threads=1)
+    shipped = engine.translation.path if engine is not None and engine.translation is not None else False
+    engine_b = Engine(onnx_path, threads=1, translation=shipped)  # the shipped translation graph on top
     if engine is not None:
         engine_b.chunk, engine_b.context, engine_b.batch = engine.chunk, engine.context, engine.batch
     diff = _parity(engine_b, graph)
@@ -135,6 +140,29 @@ def paper_width_fps(frames):
     with torch.no_grad():
         graph(o[:, :200], a[:, :200])
         return frames / best_of(lambda: graph(o, a), 1), cfg.get("hidden")
+
+
+def offline_translation_fps(engine, frames, rounds):
+    """Frames/s of engine.solve offline with the root translation (None without a translation model)."""
+    if engine.translation is None:
+        return None
+    ori, acc = motion_frames(frames)
+    engine.solve(ori[:600], acc[:600])
+    return frames / min(best_of(lambda: engine.solve(ori, acc), 2) for _ in range(rounds))
+
+
+def pose_only_p99(engine, frames):
+    """Online p99 (ms) of the stream without translation (context for the translation's share)."""
+    ori, acc = motion_frames(frames + 100)
+    stream = engine.stream(translation=False)
+    for t in range(100):
+        stream.push(ori[t], acc[t])
+    lat = np.empty(frames)
+    for k in range(frames):
+        t = time.perf_counter()
+        stream.push(ori[100 + k], acc[100 + k])
+        lat[k] = time.perf_counter() - t
+    return float(np.percentile(lat, 99) * 1e3)
 
 
 def bench_online(engine, graph, frames, ref_frames):
@@ -203,7 +231,7 @@ def bench_bake(bpy, ext, engine, workdir, frames):
     total = time.perf_counter() - t
     if not results[0].ok:
         raise RuntimeError(results[0].error)
-    return total, results[0].timings
+    return total, {**results[0].timings, "translation": results[0].translation}
 
 
 def load_average():
@@ -236,12 +264,18 @@ def run(args):
         off, off_ref = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 4)
         paper = None if quick else paper_width_fps(3600)
         p50, p99, ref50, ref99, cpu99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
+        tr_fps = offline_translation_fps(engine, 1800 if quick else 3600, 2 if quick else 3)
+        pose_p99 = pose_only_p99(engine, 300 if quick else 3000) if engine.translation is not None else None
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
         bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
     res = {"offline_fps": off, "offline_ref_fps": off_ref, "online_p50_ms": p50, "online_p99_ms": p99,
            "online_ref_p99_ms": ref99, "keys_per_s": keys, "keys_ref_per_s": keys_ref,
-           "bake_10min_s": bake_s if not quick else bake_s * 36000 / bake_frames}
+           "bake_10min_s": bake_s if not quick else bake_s * 36000 / bake_frames,
+           "translation": 1.0 if engine.translation is not None else 0.0,
+           "bake_10min_translation": 1.0 if parts.get("translation") == "on" else 0.0}
+    if tr_fps is not None:
+        res["offline_translation_fps"], res["online_pose_only_p99_ms"] = tr_fps, pose_p99
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
     if paper is not None:
@@ -251,10 +285,17 @@ def run(args):
                target=f"<= {TARGETS['online_p99_ms']:g} ms"))
     print(f"{'   (context) online p99 CPU time':<34} {cpu99:>12,.2f} ms/frame: this thread's CPU time, i.e. "
           f"without the waits for a core (load average {load_average()})")
+    if tr_fps is not None:
+        print(f"{'   online with root translation':<34} p99 {p99:.2f} ms = pose + translation graph + fusion "
+              f"(pose only: p99 {pose_p99:.2f} ms)")
+        print(f"{'   offline with root translation':<34} {tr_fps:>12,.2f} frames/s (engine.solve, as a bake runs it)")
+    else:
+        print(f"   (no translation model: {engine.translation_note})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))
     extrap = " (extrapolated from 1 min, --quick)" if quick else ""
     print(f"{'4. 10-minute take baked, s':<34} {res['bake_10min_s']:>12,.2f}{extrap}  (import {parts['import']:.2f}, "
-          f"infer {parts['solve']:.2f}, key {parts['key']:.2f}; rest: armature, scene)  "
+          f"infer {parts['solve']:.2f}, key {parts['key']:.2f}; rest: armature, scene; root "
+          f"{parts.get('translation') or 'off'})  "
           f"[target <= {TARGETS['bake_10min_s']:g} s]")
     misses = []
     if p99 > TARGETS["online_p99_ms"]:

@@ -2,6 +2,9 @@
 
   python -m gaip_blender corpus build --root ../shared/data/mocap --out CACHE [--mirror] [--include-deepmimic]
   python -m gaip_blender corpus info CACHE
+
+Clips whose knees or elbows do not bend about SMPL's axes (the anatomy verdict of `retarget-check`)
+are left out of training; the build lists them and the manifest keeps them under "anatomy_excluded".
 """
 import os
 
@@ -47,6 +50,8 @@ def run(args):
         manifest["totals"] = corpus.totals(manifest["clips"])
         _print_totals(manifest)
         print(f"{len(manifest.get('skipped', []))} files skipped; code version {manifest.get('code_version')}")
+        if manifest.get("anatomy_excluded"):
+            print(f"{len(manifest['anatomy_excluded'])} clips left out of training (anatomy)")
         return 0
     try:
         from gaip_mocap.mocap_data import motion  # noqa: F401
@@ -61,4 +66,9 @@ def run(args):
     _print_totals(manifest)
     for s in manifest["skipped"]:
         print(f"  skipped {s['file']}: {s['reason']}")
+    if manifest["anatomy_excluded"]:
+        print(f"{len(manifest['anatomy_excluded'])} clips left out of training because their anatomy fails "
+              "(knees must bend about SMPL x, elbows about SMPL y; see `retarget-check`):")
+    for s in manifest["anatomy_excluded"]:
+        print(f"  left out {s['file']}: {s['reason']} (rest pose: {s['reference']})")
     return 1 if stats["failed"] or not manifest["clips"] else 0

@@ -2,6 +2,16 @@
 
   python -m gaip_blender evaluate --model MODEL.onnx --source PATH... [--skeleton-map JSON]
          [--mode offline|online] [--noise SPEC] [--seed N] [--json OUT] [--smpl-model SMPL.npz]
+         [--calibrate | --no-calibrate] [--tpose-deg D] [--hold-deg D]
+
+--calibrate puts the live calibration in the loop (mocap sources only): the hold and T-pose the wizard
+asks for are synthesised with the take's own sensors (same seed: same mounting offsets, bias and site
+errors as without it) and a performer whose T-pose is off by --tpose-deg per joint (default 3) and
+whose hold is off by --hold-deg (default 2), gaip_blender.calibration calibrates on them, and the
+take's raw readings are calibrated before scoring (mocap_data.calibration_synth). Without it a
+mounting offset reaches the model as an uncorrected rotation; with it only the calibration's residual
+does, reported per sensor (JSON "calibration" per sequence and aggregated). --noise field (realistic
+sensors strapped on 10-20 degrees off) implies --calibrate; --no-calibrate scores it uncorrected.
 
 A source is a mocap file or folder (any format mocap_data.motion reads; six IMUs are synthesised
 with mocap_data.imu_synth, with the sensor realism of --noise: none, light, realistic, or
@@ -11,7 +21,11 @@ graph; online uses the exact live protocol (20 past + current + 5 future frames,
 gaip_blender.online_protocol). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
 100 m/s^3; mesh error only with --smpl-model, your own SMPL .npz, else null). Per-sequence means, then the mean
 and std over sequences. A file that fails is reported and skipped; the exit status is then 1.
+Root translation (devtools/translation_report.py, mocap_data.translation_metrics): root_err_cm,
+drift_pct and foot_skate_cm_s join the metrics, scored beside two baselines (in place; the pelvis
+sensor's acceleration integrated twice), whose aggregates go under "baselines" in the JSON.
 """
+import argparse
 import json
 import sys
 import zlib
@@ -37,6 +51,13 @@ def add_arguments(parser):
     parser.add_argument("--smpl-model", type=Path, default=None,
                         help="your SMPL model (.npz) for the mesh error; without it mesh_cm is null")
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    parser.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
+                        help="synthesise a calibration session and calibrate the take's raw readings before "
+                             "scoring (default: on for --noise field, else off)")
+    parser.add_argument("--tpose-deg", type=float, default=None, metavar="D",
+                        help="with --calibrate: the performer's T-pose error per joint, degrees (default 3)")
+    parser.add_argument("--hold-deg", type=float, default=None, metavar="D",
+                        help="with --calibrate: the held sensor's alignment error, degrees (default 2)")
 
 
 def _motion_api():
@@ -69,7 +90,7 @@ def collect(sources):
 
 
 def load_sequence(path, kind, args, realism, fps):
-    """-> (name, ori, acc, valid or None, gt_pose, reader notes)."""
+    """-> (name, ori, acc, valid or None, gt_pose, reader notes, gt_trans or None)."""
     if kind == "imu":
         from gaip_mocap.gaip_blender.importers import load_imu_file
 
@@ -77,14 +98,36 @@ def load_sequence(path, kind, args, realism, fps):
         if rec.gt_pose is None:
             raise InputError("the file carries no ground-truth pose to score against", path=path)
         _check_fps(rec.fps, fps, path)
-        return rec.name, rec.require_calibrated(), rec.acc, rec.valid, rec.gt_pose, list(rec.notes)
+        return rec.name, rec.require_calibrated(), rec.acc, rec.valid, rec.gt_pose, list(rec.notes), rec.gt_trans
     from gaip_mocap.mocap_data.imu_synth import synthesize
 
     _, load_smpl_motion, _ = _motion_api()
     motion = load_smpl_motion(path, skeleton_map=args.skeleton_map, fps=fps)
     seed = (args.seed * 1_000_003 + zlib.crc32(path.name.encode())) % 2 ** 32  # same rule as `synth`
     ori, acc = synthesize(motion, rng=seed, realism=realism)
-    return getattr(motion, "name", "") or path.stem, ori, acc, None, motion.local_rots, []
+    from gaip_mocap.mocap_data.motion.anatomy import motion_warning
+
+    warn = motion_warning(motion)  # a mis-twisted retarget scores against a wrong ground truth
+    if warn:
+        print(f"warning: {path}: {warn}", file=sys.stderr, flush=True)
+    return (getattr(motion, "name", "") or path.stem, ori, acc, None, motion.local_rots, [warn] if warn else [],
+            motion.trans)
+
+
+def calibrate_sequence(path, kind, gt, gt_trans, args, realism, fps):
+    """--calibrate: the take's IMUs after a synthesised calibration session -> (ori, acc, report)."""
+    from gaip_mocap.gaip_blender.calibration import CalibrationError
+    from gaip_mocap.mocap_data.calibration_synth import calibrated_take, session_from
+
+    if kind != "motion" or gt_trans is None:
+        raise InputError("--calibrate synthesises the calibration of mocap sources; an IMU file carries its own",
+                         path=path)
+    seed = (args.seed * 1_000_003 + zlib.crc32(path.name.encode())) % 2 ** 32  # the same sensors as without it
+    session = session_from(getattr(args, "tpose_deg", None), getattr(args, "hold_deg", None))
+    try:
+        return calibrated_take(gt, gt_trans, fps, realism, seed=seed, session=session)
+    except CalibrationError as exc:   # the synthesised session failed the wizard's own quality check
+        raise InputError(f"the synthesised calibration was rejected: {exc}", path=path) from None
 
 
 def _check_fps(have, want, path):
@@ -95,10 +138,14 @@ def _check_fps(have, want, path):
 def evaluate(engine, items, args, realism, log=print):
     from gaip_mocap.mocap_data import metrics as M
 
+    from ..translation_report import sequence_entry
     per_seq, failures = [], []
     for i, (path, kind) in enumerate(items, 1):
         try:
-            name, ori, acc, valid, gt, notes = load_sequence(path, kind, args, realism, engine.fps)
+            name, ori, acc, valid, gt, notes, gt_trans = load_sequence(path, kind, args, realism, engine.fps)
+            calib = None
+            if getattr(args, "calibrate", False):
+                ori, acc, calib = calibrate_sequence(path, kind, gt, gt_trans, args, realism, engine.fps)
             sol = engine.solve(ori, acc, valid, mode=args.mode, source=path)
             bad = np.flatnonzero(~np.isfinite(sol.pose).all(axis=(1, 2, 3)))
             if bad.size:  # a broken model must fail the run, not fill the table with NaN
@@ -106,9 +153,12 @@ def evaluate(engine, items, args, realism, log=print):
                                  f"frame {int(bad[0])}")
             m = M.sequence_metrics(sol.pose, gt, fps=engine.fps, smpl_model=args.smpl_model)
             entry = {"name": name, "source": str(path), "frames": int(len(gt)),
-                     "filled_samples": int(sol.filled.sum()), **m}
+                     "filled_samples": int(sol.filled.sum()), **m,
+                     **sequence_entry(sol, acc, gt, gt_trans, engine.fps)}
             if notes:  # what the reader found (damaged records, gaps, invalid samples): never silent
                 entry["notes"] = notes
+            if calib is not None:
+                entry["calibration"] = calib
             per_seq.append(entry)
             log(f"[{i}/{len(items)}] {path}: {len(gt)} frames")
         except GaipError as exc:
@@ -157,13 +207,34 @@ def run(args):
     if args.skeleton_map is not None and not args.skeleton_map.is_file():
         raise InputError("skeleton map not found", path=args.skeleton_map)
     realism = Realism.parse(args.noise)
+    if getattr(args, "calibrate", None) is None:
+        from gaip_mocap.mocap_data.imu_realism import wants_calibration
+        args.calibrate = wants_calibration(args.noise)
+    if not args.calibrate and (getattr(args, "tpose_deg", None) is not None
+                               or getattr(args, "hold_deg", None) is not None):
+        raise InputError("--tpose-deg and --hold-deg describe the calibration session: add --calibrate")
+    if args.calibrate:
+        from gaip_mocap.mocap_data.calibration_synth import session_from
+        session_from(args.tpose_deg, args.hold_deg)   # checked before any work
     engine = Engine(args.model, args.card, threads=args.threads)  # verified before any work
     items = collect(args.source)
     per_seq, failures = evaluate(engine, items, args, realism)
     if not per_seq:
         raise GaipError(f"no sequence could be evaluated ({len(failures)} failed)")
-    result = result_json(args.model, args.mode, per_seq)
+    from ..translation_report import add_to_result, format_table as translation_table
+    result = add_to_result(result_json(args.model, args.mode, per_seq), per_seq, engine)
+    if args.calibrate:
+        from gaip_mocap.mocap_data.calibration_synth import aggregate as aggregate_calibration
+        result["calibration"] = {"noise": realism.as_dict(), "seed": args.seed,
+                                 **aggregate_calibration([s["calibration"] for s in per_seq])}
     print(format_table(result))
+    if args.calibrate:
+        c = result["calibration"]
+        print(f"calibration residual {c['mean_deg']['mean']:.2f} deg mean over sensors (uncorrected mounting "
+              f"{c['uncorrected_mean_deg']['mean']:.2f} deg); per sensor: " + ", ".join(
+                  f"{k} {v['mean']:.1f}" for k, v in c["per_sensor_deg"].items()))
+    print()
+    print(translation_table(result))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")

@@ -145,7 +145,7 @@ def run(args):
             print(f"\r{i}/{len(files)} clips, {time.time() - t0:.0f} s", end="" if i < len(files) else "\n",
                   file=sys.stderr, flush=True)
     out = sys.stdout
-    keys = (sorted(k for k in clips if k != "ALL") if args.per_source else []) + ["ALL"]
+    keys = ((sorted(k for k in clips if k != "ALL") if args.per_source else []) + ["ALL"]) if clips["ALL"] else []
     reasons, tables = [], {}
     for key in keys:
         figs, bad = _table(key, pooled[key], swaps[key], clips[key], frames[key], out)
@@ -165,7 +165,7 @@ def run(args):
         out.write(f"  to fix: {REST_HINT}\n")
         reasons.append(f"{len(bad_clips)} clip(s) fail anatomy")
     if not clips["ALL"]:
-        reasons.append("no clip could be checked")
+        reasons.append(f"no clip could be checked ({len(files)} supported mocap files under {root})")
     for f, msg in failed:
         out.write(f"could not check: {msg}\n")
     if failed:

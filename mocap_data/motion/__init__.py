@@ -10,17 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gaip_mocap.gaip_blender.errors import InputError
-from .asfamc import find_asf, read_amc, read_asf
-from .bvh import read_bvh
+from .anatomy import judge as judge_anatomy
 from .clipinfo import ClipInfo, clip_info
-from .expmap import read_expmap
+from .detect import detect_map
 from .framerate import true_fps
 from .maps import SkeletonMap, builtin_maps, load_map
-from .anatomy import judge as judge_anatomy
+from .reader import read_source
 from .resample import resample
 from .retarget import retarget
-from .detect import detect_map
 
 __all__ = ["SmplMotion", "load_smpl_motion", "iter_motion_files", "read_source", "clip_info", "ClipInfo",
            "SkeletonMap", "load_map", "builtin_maps", "detect_map", "retarget"]
@@ -45,27 +42,6 @@ class SmplMotion:
     @property
     def num_frames(self):
         return self.local_rots.shape[0]
-
-
-def read_source(path):
-    """Read any supported mocap file into a SourceMotion (file units, header frame rate)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file", path=path)
-    ext = path.suffix.lower()
-    if ext == ".bvh":
-        return read_bvh(path)
-    if ext == ".amc":
-        return read_amc(path, read_asf(find_asf(path)))
-    if ext in (".txt", ".csv", ".json"):
-        with open(path, "rb") as fh:
-            head = fh.read(64).lstrip()
-        if head.startswith(b"{"):
-            from .deepmimic import read_deepmimic
-            return read_deepmimic(path)
-        return read_expmap(path)
-    raise InputError(f"unsupported file type {ext!r} (expected .bvh, .amc, expmap .txt or DeepMimic .txt)",
-                     path=path)
 
 
 def load_smpl_motion(path, skeleton_map=None, fps=60.0):

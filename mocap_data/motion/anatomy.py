@@ -1,33 +1,46 @@
 """Anatomy verdict of a retargeted clip: do knees and elbows bend the way SMPL's do?
 
 In SMPL's palms-down T-pose a knee flexes about x and an elbow about y (docs/references.md#smpl-skeleton),
-whatever the source rig's own axes. A retarget that got a bone's absolute twist wrong (a synthesised
-rest pose that missed, a wrong rest) bends them about another axis even when every direction and
-relative twist figure is perfect, so this is the check that catches it.
+whatever the source rig's own axes. A retarget that got the thigh's or upper arm's absolute twist
+wrong (a synthesised rest pose that missed, a wrong rest frame) bends them about another axis even
+when every direction and relative twist figure is perfect, so this is the check that catches it.
 
-|cos| between the local rotation axis and that SMPL axis, over frames that flex more than
-MIN_FLEX_DEG; a hinge passes with a median of at least MIN_COS, and one with no such frame is not
-judged.
+Flexion is the swing part of the joint's local rotation (its twist about the lower bone removed:
+forearm pronation is not flexion, and CMU/HDM05 elbows carry a lot of it). |cos| between the swing
+axis and the SMPL hinge axis, over frames that flex more than MIN_FLEX_DEG; a hinge passes with a
+median of at least MIN_COS, and one with no such frame is not judged.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
-from gaip_mocap.gaip_blender.rotations import matrix_to_axis_angle
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_axis_angle, matrix_to_quat, normalize
+from gaip_mocap.gaip_blender.skeleton import REST_OFFSETS
 
 MIN_FLEX_DEG = 30.0
 MIN_COS = 0.8
-HINGES = {"knee": ((4, 5), 0, "x"), "elbow": ((18, 19), 1, "y")}   # SMPL joints, axis index, axis name
+# SMPL joints (left, right) with the child whose rest offset is the lower bone, hinge axis index and name
+HINGES = {"knee": (((4, 7), (5, 8)), 0, "x"), "elbow": (((18, 20), (19, 21)), 1, "y")}
 REST_HINT = ('add "rest": {"tpose_frame": N} (a frame that is a T-pose) or {"tpose_file": "bind.bvh"} '
              '(your rig\'s T-pose or bind pose, same joints) to the skeleton map; docs/skeleton-map.md')
 
 
+def flexion(local_rots, joint, child):
+    """Swing axis-angle (T,3) of SMPL joint `joint`: its local rotation without the twist about the
+    bone to `child`."""
+    r = np.asarray(local_rots)[:, joint]
+    bone = normalize(REST_OFFSETS[child])
+    q = matrix_to_quat(r)
+    twist = 2.0 * np.arctan2(q[:, 1:] @ bone, q[:, 0])
+    return matrix_to_axis_angle(r @ axis_angle_to_matrix(np.outer(-twist, bone)))
+
+
 def hinge_cosines(local_rots, name):
     """|cos| of the flexion axis of hinge `name` with its SMPL axis, frames flexing > MIN_FLEX_DEG."""
-    joints, ax, _ = HINGES[name]
+    pairs, ax, _ = HINGES[name]
     vals = []
-    for j in joints:
-        aa = matrix_to_axis_angle(np.asarray(local_rots)[:, j])
+    for joint, child in pairs:
+        aa = flexion(local_rots, joint, child)
         n = np.linalg.norm(aa, axis=-1)
         sel = n > np.radians(MIN_FLEX_DEG)
         vals.append(np.abs(aa[sel, ax]) / n[sel])

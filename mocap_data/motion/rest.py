@@ -13,6 +13,7 @@ import numpy as np
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, normalize
 from .geometry import angle_between
+from .reader import read_source
 
 _AXES = np.eye(3)
 ARM_LOWERED_DEG = 10.0   # arms lower than this at the reference are raised to horizontal
@@ -126,12 +127,11 @@ def _below(parents, j):
 
 def read_rest_file(smap, names, units_to_m):
     """(glob (J,3,3), pos (J,3)) of frame `tpose_frame` of the map's `tpose_file`, indexed like `names`."""
-    from . import read_source
     path = smap.rest_file
     if not path.is_file():
         raise InputError("the T-pose file the skeleton map names does not exist", path=path, field="rest.tpose_file")
     src = read_source(path).scaled(units_to_m)
-    n = smap.rest["tpose_frame"]
+    n = smap.rest.get("tpose_frame", 0)
     if n >= src.num_frames:
         raise InputError(f"the map says frame {n} is a T-pose but this file has {src.num_frames} frames",
                          path=path, field="rest.tpose_frame")

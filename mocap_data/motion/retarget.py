@@ -3,7 +3,8 @@
 Method (docs/skeleton-map.md explains it for users):
 1. Convert the source to metres and find the axis change A (source world -> SMPL world) from a
    reference pose: "up" is the world axis nearest the hips-to-neck direction, "left" the horizontal
-   axis nearest the right-to-left hip direction.
+   axis nearest the right-to-left hip direction (rest.py: which pose is the reference, A-pose arms
+   raised to horizontal, the axes of a clip without one).
 2. In the reference pose the SMPL global rotation Q_j of every bone is built as a twist-free chain:
    the pelvis from the hip line and the vertical, every other bone by the minimal rotation that
    turns its parent-carried SMPL rest direction onto the source segment direction.
@@ -13,9 +14,10 @@ Method (docs/skeleton-map.md explains it for users):
    SMPL bone exactly along the source segment. Directions thus follow the source exactly where one
    SMPL bone matches one source segment, and twist comes from the source's own joint frames. The
    forearm (SMPL elbow) takes its twist from the source wrist/hand frame, because rigs such as the
-   CMU ASF carry pronation in the wrist.
+   CMU ASF carry pronation in the wrist; limb bones follow the frame that carries their segment (the
+   parent of the next mapped joint), so in-chain twist bones keep their share.
 4. SMPL joints without a source joint: an unmapped spine1/2/3 is the slerp of its mapped neighbours
-   along the chain; an unmapped collar, and always the feet and hands (10, 11, 22, 23), get an identity
+   along the chain (above the highest mapped one: the frame of the source neck's parent); an unmapped collar, and always the feet and hands (10, 11, 22, 23), get an identity
    local rotation; an unmapped wrist copies the forearm.
 5. Root translation: the SMPL hip midpoint follows the source hip midpoint, scaled by
    SMPL leg length / source leg length so strides fit the SMPL body.

@@ -10,8 +10,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gaip_mocap.gaip_blender.rotations import (axis_angle_to_matrix, matrix_to_axis_angle, matrix_to_quat,
-                                               normalize, quat_to_matrix, slerp)
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat, normalize, quat_to_matrix, slerp
 from gaip_mocap.mocap_data.motion.geometry import frame_from
 from gaip_mocap.mocap_data.motion.source import SourceMotion
 
@@ -24,10 +23,7 @@ class Rig:
     fps: float
     six_channels: bool = False
     channel_order: str = "ZXY"
-    dropped_frames: int = 0          # frames of the original missing at the start
-    added_frames: int = 0            # frames prepended (not in the original)
-    renames: dict = field(default_factory=dict)   # original joint name -> name in this rig
-    removed: tuple = ()              # original joints this rig lacks
+    times: np.ndarray = None         # (T,) time of each frame in the original clip (s); nan: not in it
 
     @property
     def names(self):
@@ -40,7 +36,7 @@ class Rig:
 def from_source(src):
     m = replace(src, local_rots=src.local_rots.copy(), root_pos=src.root_pos.copy(),
                 offsets=src.offsets.copy(), joint_pos_override={})
-    return Rig(motion=m, fps=float(src.fps))
+    return Rig(motion=m, fps=float(src.fps), times=np.arange(src.num_frames) / float(src.fps))
 
 
 # ---------------------------------------------------------------- helpers
@@ -154,19 +150,13 @@ def six_channels(rig):
     return replace(rig, six_channels=True)
 
 
-def drop_leading(rig, n):
-    m = rig.motion
-    return replace(rig, motion=replace(m, local_rots=m.local_rots[n:], root_pos=m.root_pos[n:]),
-                   dropped_frames=rig.dropped_frames + n)
-
-
-def prepend_rest(rig):
-    """A first frame with every channel of the original zero (its T-pose), at the first frame's root."""
+def insert_rest(rig, at=0):
+    """A frame with every channel of the original zero (its T-pose) at index `at`, at that frame's root."""
     m = rig.motion
     eye = np.broadcast_to(np.eye(3), (1,) + m.local_rots.shape[1:])
-    return replace(rig, motion=replace(m, local_rots=np.concatenate([eye, m.local_rots]),
-                                       root_pos=np.concatenate([m.root_pos[:1], m.root_pos])),
-                   added_frames=rig.added_frames + 1)
+    return replace(rig, motion=replace(m, local_rots=np.insert(m.local_rots, at, eye, axis=0),
+                                       root_pos=np.insert(m.root_pos, at, m.root_pos[at], axis=0)),
+                   times=np.insert(rig.times, at, np.nan))
 
 
 def resample_rig(rig, fps):
@@ -179,7 +169,9 @@ def resample_rig(rig, fps):
     q = matrix_to_quat(m.local_rots)
     local = quat_to_matrix(slerp(q[i0], q[i1], np.broadcast_to(w, (len(x), q.shape[1]))))
     root = m.root_pos[i0] * (1 - w) + m.root_pos[i1] * w
-    return replace(rig, motion=replace(m, local_rots=local, root_pos=root, fps=float(fps)), fps=float(fps))
+    times = rig.times[i0] * (1 - w[:, 0]) + rig.times[i1] * w[:, 0]
+    return replace(rig, motion=replace(m, local_rots=local, root_pos=root, fps=float(fps)), fps=float(fps),
+                   times=times)
 
 
 def insert_twist_bone(rig, joint, child, share=0.5, at=0.5, name=None):
@@ -190,11 +182,9 @@ def insert_twist_bone(rig, joint, child, share=0.5, at=0.5, name=None):
     assert m.parents[c] == j
     axis = normalize(m.offsets[c])
     R = m.local_rots[:, j]
-    aa = matrix_to_axis_angle(R)
     # swing-twist: R = S @ Tw(theta about axis), theta from the quaternion's component along the axis
     q = matrix_to_quat(R)
     theta = 2.0 * np.arctan2(q[:, 1:] @ axis, q[:, 0])
-    del aa
     tw_keep = axis_angle_to_matrix(np.outer(-share * theta, axis))
     new_j = R @ tw_keep                                  # joint keeps (1 - share) of its twist
     new_t = axis_angle_to_matrix(np.outer(share * theta, axis))
@@ -231,11 +221,17 @@ def remove_joint(rig, name):
     motion = replace(m, names=[m.names[i] for i in keep],
                      parents=np.array([new_index[parents[i]] if parents[i] >= 0 else -1 for i in keep]),
                      offsets=offsets[keep], local_rots=local[:, keep])
-    return replace(rig, motion=motion, removed=rig.removed + (name,))
+    return replace(rig, motion=motion)
 
 
-def prune(rig, keep):
-    """Keep only the joints named in `keep` (and their end sites); others go, composed into children."""
+def prune(rig, keep, ends=None):
+    """Keep only the joints named in `keep` (and end sites); others go, composed into their children.
+
+    ends: {kept joint: dropped child} puts the end site a joint gets, once all its children are gone,
+    where that child was (a hand's end site where the middle finger started).
+    """
+    ends = ends or {}
+    at = {name: rig.motion.offsets[j] for j, name in enumerate(rig.names)}
     out = rig
     for name in list(rig.names)[::-1]:
         if name in keep or name not in out.names:
@@ -243,8 +239,14 @@ def prune(rig, keep):
         j = out.names.index(name)
         if not out.motion.children(j) and name.endswith("_end") and out.names[out.motion.parents[j]] in keep:
             continue
-        out = _drop_subtree(out, name) if not _keeps_below(out, j, keep) else remove_joint(out, name)
-    return replace(out, removed=())
+        if _keeps_below(out, j, keep):
+            out = remove_joint(out, name)
+            continue
+        parent = out.names[out.motion.parents[j]]
+        out = _drop_subtree(out, name)
+        if not out.motion.children(out.names.index(parent)):
+            out = _add_end(out, parent, at[ends.get(parent, name)])
+    return out
 
 
 def _keeps_below(rig, j, keep):
@@ -261,12 +263,7 @@ def _drop_subtree(rig, name):
     motion = replace(m, names=[m.names[i] for i in keep],
                      parents=np.array([new_index[m.parents[i]] if m.parents[i] >= 0 else -1 for i in keep]),
                      offsets=m.offsets[keep], local_rots=m.local_rots[:, keep])
-    out = replace(rig, motion=motion)
-    # the parent keeps an end site where the dropped chain started, so it still has a bone
-    pname = m.names[parent]
-    if not out.motion.children(out.names.index(pname)):
-        out = _add_end(out, pname, m.offsets[j])
-    return out
+    return replace(rig, motion=motion)
 
 
 def _add_end(rig, name, offset):
@@ -287,7 +284,7 @@ def rename(rig, mapping):
     names = [mapping.get(n, n) for n in m.names]
     names = [mapping.get(n[:-4], n[:-4]) + "_end" if n.endswith("_end") and n[:-4] in mapping else n
              for n in names]
-    return replace(rig, motion=replace(m, names=names), renames={**rig.renames, **mapping})
+    return replace(rig, motion=replace(m, names=names))
 
 
 # ---------------------------------------------------------------- writing
@@ -336,4 +333,90 @@ def rest_rig(rig):
     """One frame of `rig`'s skeleton with every channel zero: the original's T-pose, before conventions."""
     m = rig.motion
     eye = np.broadcast_to(np.eye(3), (1,) + m.local_rots.shape[1:]).copy()
-    return replace(rig, motion=replace(m, local_rots=eye, root_pos=m.root_pos[:1].copy()))
+    return replace(rig, motion=replace(m, local_rots=eye, root_pos=m.root_pos[:1].copy()), times=np.zeros(1))
+
+
+# ---------------------------------------------------------------- the conventions
+@dataclass
+class Convention:
+    """How a rig from elsewhere says the same motion. `shape` (skeleton, axes, channels) applies to
+    the clip and to its bind pose, `timing` (frames) to the clip only, before `shape`."""
+    name: str
+    shape: object = None
+    timing: object = None
+    source: str = "daz"                        # which fixture: "daz" or "hdm05"
+    map_changes: dict = field(default_factory=dict)  # keys replaced in the original's skeleton map
+    drop_joints: tuple = ()                    # SMPL joints the rig's map no longer maps
+    exclude: tuple = ()                        # SMPL joints not compared (no source joint in one rig)
+    bind_file: bool = False                    # write the bind pose and name it as "tpose_file"
+    joint_names: object = None                 # renames the map's source joints for this rig
+
+    def make(self, rig):
+        if self.timing is not None:
+            rig = self.timing(rig)
+        return self.shape(rig) if self.shape is not None else rig
+
+    def make_bind(self, rig):
+        r = rest_rig(rig)
+        return self.shape(r) if self.shape is not None else r
+
+
+DAZ_GAME = {"hip": "pelvis", "abdomen": "spine_01", "chest": "spine_02", "neck": "neck_01", "head": "head"}
+for _s in "lr":
+    DAZ_GAME.update({f"{_s}Collar": f"clavicle_{_s}", f"{_s}Shldr": f"upperarm_{_s}", f"{_s}ForeArm": f"lowerarm_{_s}",
+                     f"{_s}Hand": f"hand_{_s}", f"{_s}Buttock": f"hipjoint_{_s}", f"{_s}Thigh": f"thigh_{_s}",
+                     f"{_s}Shin": f"calf_{_s}", f"{_s}Foot": f"foot_{_s}"})
+
+
+def game_rig(rig):
+    """A game rig's skeleton: no fingers or eyes (an end site where the middle finger was), game names."""
+    ends = {f"{s}Hand": f"{s}Mid1" for s in "lr"}
+    return rename(prune(rig, set(DAZ_GAME), ends=ends), DAZ_GAME)
+
+
+def game_map(joints):
+    """The daz map's joints renamed for game_rig (the hands' end sites stand in for the middle finger)."""
+    out = {}
+    for k, v in joints.items():
+        base = v[:-4] if v.endswith("_end") else v
+        if base in DAZ_GAME:
+            out[k] = DAZ_GAME[base] + ("_end" if v.endswith("_end") else "")
+        elif v in ("lMid1", "rMid1"):
+            out[k] = f"hand_{v[0]}_end"
+    return out
+
+
+def _with_twist_bones(rig):
+    for joint, child, share, at in (("lShldr", "lForeArm", 0.5, 0.5), ("rShldr", "rForeArm", 0.5, 0.5),
+                                    ("lForeArm", "lHand", 0.6, 0.7), ("rForeArm", "rHand", 0.6, 0.7),
+                                    ("lThigh", "lShin", 0.5, 0.4), ("rThigh", "rShin", 0.5, 0.4),
+                                    ("lShin", "lFoot", 0.3, 0.5), ("rShin", "rFoot", 0.3, 0.5)):
+        rig = insert_twist_bone(rig, joint, child, share=share, at=at)
+    return rig
+
+
+CONVENTIONS = [
+    Convention("bones along +x, T-pose first frame", shape=lambda r: bones_along(r, "+x"), timing=insert_rest,
+               map_changes={"rest": "auto"}),
+    Convention("bones along -y, T-pose first frame", shape=lambda r: bones_along(r, "-y"), timing=insert_rest,
+               map_changes={"rest": "auto"}),
+    Convention("joint orients of any roll, T-pose first frame", shape=lambda r: bones_along(r, "+x", roll="random"),
+               timing=insert_rest, map_changes={"rest": "auto"}),
+    Convention("6 channels per joint", shape=six_channels),
+    Convention("Z-up", shape=z_up),
+    Convention("Z-up, centimetres (ASF units before)", shape=lambda r: z_up(r, 0.0254 / 0.45), source="hdm05"),
+    Convention("first frame not a T-pose (T-pose at frame 10), bones along +x",
+               shape=lambda r: bones_along(r, "+x"), timing=lambda r: insert_rest(r, 10),
+               map_changes={"rest": {"tpose_frame": 10}}),
+    Convention("A-pose rest", shape=lambda r: a_pose(r, "lShldr", "rShldr"), map_changes={"rest": "auto"}),
+    Convention("twist and roll bones between mapped joints", shape=_with_twist_bones),
+    Convention("missing spine joint (no chest)", shape=lambda r: remove_joint(r, "chest"),
+               drop_joints=("spine3",), exclude=(6, 9)),
+    Convention("missing spine joint (no abdomen)", shape=lambda r: remove_joint(r, "abdomen"),
+               drop_joints=("spine1",), exclude=(3, 6)),
+    Convention("24 fps", timing=lambda r: resample_rig(r, 24)),
+    Convention("30 fps", timing=lambda r: resample_rig(r, 30)),
+    Convention("game rig: 6 channels, bones along +x, no T-pose frame, 30 fps (bind pose file)",
+               shape=lambda r: six_channels(bones_along(game_rig(r), "+x")), timing=lambda r: resample_rig(r, 30),
+               bind_file=True, joint_names=game_map),
+]

@@ -268,3 +268,30 @@ def test_a_flip_a_second_into_a_short_clip_is_not_an_edge():
     local = m.local_rots.copy()
     local[47:53, 1] = local[47:53, 1] @ R.axis_rotation("Y", np.pi)  # a twist flip mid-squat
     assert trim_edges(local, m.trans) == (0, 106)
+
+
+def test_anatomy_failures_are_left_out_and_listed(tree, tmp_path):
+    """A clip whose knees flex about SMPL z (a thigh twisted 90 deg) is not trained on; the build says
+    so and the manifest lists it under "anatomy_excluded"."""
+    from gaip_mocap.mocap_data.motion.anatomy import judge
+    bad = "cmu-cc/002/002_03.bvh"
+
+    def loader(path):
+        m = fake_loader(path)
+        m.reference = "synthesized"
+        if Path(path).as_posix().endswith(bad):
+            m.local_rots[:, 4] = R.axis_angle_to_matrix(np.array([0.0, 0.0, np.radians(60)]))
+            m.anatomy = judge(m.local_rots)
+        else:
+            m.anatomy = judge(np.broadcast_to(np.eye(3), m.local_rots.shape))  # nothing flexes: not judged
+        return m
+
+    log = io.StringIO()
+    out = tmp_path / "cache"
+    manifest = build_corpus(tree, out, loader=loader, lister=fake_lister, stream=log, every=2)
+    assert bad not in {c["file"] for c in manifest["clips"]} and len(manifest["clips"]) == len(FILES) - 3
+    excluded = read_manifest(out)["anatomy_excluded"]
+    assert [e["file"] for e in excluded] == [bad] and "knees bend about SMPL x" in excluded[0]["reason"]
+    assert excluded[0]["anatomy"]["knee"]["verdict"] == "FAIL" and excluded[0]["reference"] == "synthesized"
+    assert manifest["_stats"]["failed"] == 0 and bad not in {s["file"] for s in manifest["skipped"]}
+    assert f"left out of training {bad}" in log.getvalue() and '"tpose_file"' in log.getvalue()

@@ -46,9 +46,11 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
     rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(src), "--json", str(out)])
     assert rc == 0
     res = json.loads(out.read_text())
-    assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence"}
+    assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence", "baselines",
+                        "translation"}
     assert res["mode"] == "offline" and res["sequences"] == 2 and res["frames"] == 160
-    assert set(res["metrics"]) == {"sip_deg", "ang_deg", "pos_cm", "jitter", "mesh_cm"}
+    assert set(res["metrics"]) == {"sip_deg", "ang_deg", "pos_cm", "jitter", "mesh_cm", "root_err_cm", "drift_pct",
+                                   "foot_skate_cm_s"}
     assert res["metrics"]["mesh_cm"] is None
     per = {s["name"]: s for s in res["per_sequence"]}
     # the per-sequence figures are the engine's output scored by the metrics module

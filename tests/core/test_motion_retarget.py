@@ -136,3 +136,31 @@ def test_naming_scheme_detection_matches_builtin(tmp_path):
     gr, _ = forward_kinematics(ref.local_rots, ref.trans)
     for j in (0, 4, 5, 15, 16, 17, 18, 19):
         assert np.degrees(geodesic_angle(g[:, j], gr[:, j])).max() < 1.0, j
+
+
+def test_user_map_tpose_file_and_errors(tmp_path):
+    """"tpose_file": the T-pose from another file of the same rig (path relative to the map)."""
+    import json
+    rest = _zero_clip(tmp_path)
+    joints = dict(load_map("cmu-daz").joints)
+    (tmp_path / "maps").mkdir()
+    smap = tmp_path / "maps" / "mine.json"
+
+    def load(rest_value):
+        smap.write_text(json.dumps({"joints": joints, "rest": rest_value}), encoding="utf-8")
+        return load_smpl_motion(FIX / "cmu-daz_salsa_01_short.bvh", skeleton_map=smap)
+
+    m = load({"tpose_file": "../rest.bvh", "tpose_frame": 2})
+    ref = load_smpl_motion(FIX / "cmu-daz_salsa_01_short.bvh")
+    assert m.reference == "file" and ref.reference == "zero"
+    assert np.degrees(geodesic_angle(m.local_rots, ref.local_rots)).max() < 1e-6
+    for value, needle in (({"tpose_file": 3}, "field 'rest.tpose_file'"),
+                          ({"tpose_file": "../rest.bvh", "frame": 0}, "field 'rest'"),
+                          ({"tpose_file": "nowhere.bvh"}, "nowhere.bvh"),
+                          ({"tpose_file": "../rest.bvh", "tpose_frame": 3}, "frame 3")):
+        with pytest.raises(InputError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+            load(value)
+    partial = tmp_path / "partial.bvh"
+    partial.write_text(rest.read_text(encoding="latin-1").replace("lPinky2", "lPinkyTwo"), encoding="latin-1")
+    with pytest.raises(InputError, match="lacks joints of the clip: lPinky2"):
+        load({"tpose_file": str(partial)})

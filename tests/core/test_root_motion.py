@@ -1,0 +1,87 @@
+"""Root translation from contacts and velocity (gaip_blender.root_motion): the planted foot stays put,
+vertical motion comes from the foot or the velocity, the floor option, live == whole take."""
+import numpy as np
+import pytest
+
+from gaip_mocap.gaip_blender import root_motion as RM
+from gaip_mocap.gaip_blender.skeleton import REST_OFFSETS, rest_joints
+
+FPS = 60.0
+
+
+def stepping_joints(frames=240, rng=None):
+    """Root-relative joints of a walker: the rest joints, each foot swinging back and forth relative
+    to the root (the stance foot moves backwards), with a vertical bob."""
+    rng = rng or np.random.default_rng(0)
+    t = np.arange(frames) / FPS
+    j = np.repeat((rest_joints() - rest_joints()[0])[None], frames, axis=0)
+    phase = np.sin(2 * np.pi * t)
+    for foot, sign in ((10, 1.0), (11, -1.0)):
+        j[:, foot, 2] += 0.3 * sign * phase
+        j[:, foot, 1] += 0.05 * np.cos(2 * np.pi * t) * sign
+    j += rng.normal(scale=1e-4, size=j.shape)
+    return j
+
+
+def world_feet(trans, joints):
+    return (REST_OFFSETS[0] + trans)[:, None] + joints[:, list(RM.FOOT_JOINTS)]
+
+
+def test_a_certain_contact_keeps_that_foot_still_in_the_world_vertically_too():
+    joints = stepping_joints()
+    contact = np.zeros((len(joints), 2))
+    contact[:, 0] = 1.0                               # the left foot is planted throughout
+    velocity = np.full((len(joints), 3), 5.0)         # nonsense network velocity: must be ignored
+    trans = RM.take_translation(contact, velocity, joints, FPS)
+    feet = world_feet(trans, joints)
+    assert np.abs(feet[:, 0] - feet[0, 0]).max() < 1e-9
+    assert np.abs(feet[:, 1] - feet[0, 1]).max() > 0.1   # the other foot moves
+
+
+def test_without_contact_the_velocity_is_integrated_including_height():
+    joints = stepping_joints(120)
+    contact = np.full((120, 2), 0.2)
+    velocity = np.tile([0.0, 1.5, 1.0], (120, 1))     # flying up and forward
+    trans = RM.take_translation(contact, velocity, joints, FPS)
+    np.testing.assert_allclose(trans[-1] - trans[0], [0.0, 1.5 * 119 / FPS, 119 / FPS], atol=1e-9)
+
+
+def test_weight_ramps_between_the_thresholds():
+    assert RM.contact_weight(0.5) == 0.0 and RM.contact_weight(0.9) == 1.0
+    assert RM.contact_weight(0.7) == pytest.approx(0.5)
+    assert RM.contact_weight(0.3, low=0.2, high=0.4) == pytest.approx(0.5)
+
+
+def test_a_take_that_starts_standing_keeps_the_rest_height():
+    standing = rest_joints() - rest_joints()[0]
+    np.testing.assert_allclose(RM.start_translation(standing), 0.0, atol=1e-12)
+    crouched = standing.copy()
+    crouched[[7, 8, 10, 11], 1] += 0.3                 # feet 30 cm closer to the pelvis
+    assert RM.start_translation(crouched)[1] == pytest.approx(-0.3)
+
+
+def test_floor_option_keeps_feet_above_the_floor_and_is_off_by_default():
+    joints = stepping_joints(120)
+    contact = np.zeros((120, 2))
+    velocity = np.tile([0.0, -1.0, 0.0], (120, 1))    # sinking
+    free = RM.take_translation(contact, velocity, joints, FPS)
+    floored = RM.take_translation(contact, velocity, joints, FPS, floor=True)
+    lowest = lambda tr: ((REST_OFFSETS[0] + tr)[:, None, 1] + joints[:, list(RM.LOWEST_JOINTS), 1]).min(axis=1)  # noqa: E731
+    assert lowest(free).min() < RM.FLOOR_Y - 1.0      # nothing clamps by default
+    assert lowest(floored).min() >= RM.FLOOR_Y - 1e-9
+
+
+@pytest.mark.parametrize("floor", [False, True])
+def test_live_tracker_equals_the_whole_take(floor):
+    rng = np.random.default_rng(3)
+    joints = stepping_joints(90, rng)
+    contact = rng.uniform(size=(90, 2))
+    velocity = rng.normal(size=(90, 3))
+    whole = RM.take_translation(contact, velocity, joints, FPS, floor=floor)
+    tracker = RM.RootTracker(FPS, floor=floor)
+    live = np.stack([tracker.step(c, v, j) for c, v, j in zip(contact, velocity, joints)])
+    np.testing.assert_allclose(live, whole, atol=1e-12)
+    tracker.reset()
+    tracker.origin = np.array([2.0, 9.0, -1.0])      # a restarted stream continues from there (x, z)
+    again = tracker.step(contact[0], velocity[0], joints[0])
+    np.testing.assert_allclose(again[[0, 2]], [2.0, -1.0])

@@ -1,0 +1,74 @@
+"""Training and export of the translation network on synthetic motion (a smoke run: CI stays fast):
+it learns, a killed run resumes to the same weights, the export passes the engine's checks."""
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from gaip_mocap.gaip_blender.engine import Engine  # noqa: E402
+from gaip_mocap.gaip_blender.translation import TranslationModel  # noqa: E402
+from gaip_mocap.models.data import synthetic_clips  # noqa: E402
+from gaip_mocap.models.translation_data import Sampler, prepare  # noqa: E402
+from gaip_mocap.models.translation_export import main as export_main  # noqa: E402
+from gaip_mocap.models.translation_net import TranslationNet  # noqa: E402
+from gaip_mocap.models.translation_train import main as train_main, step_losses  # noqa: E402
+
+from onnx_fixture import tiny_model  # noqa: E402,F401
+
+TINY = "models/configs/translation_tiny.json"
+
+
+def test_targets_and_inputs_of_a_clip(tiny_model):  # noqa: F811
+    clip = synthetic_clips(1, 120, 0)[0]
+    p = prepare(clip, Engine(tiny_model[0], translation=False))
+    assert p["joints"].shape == (120, 24, 3) and p["contact"].shape == (120, 2)
+    np.testing.assert_allclose(p["velocity"][1:], np.diff(clip["joints"][:, 0], axis=0) * 60, atol=1e-4)
+
+
+def test_the_network_fits_one_batch(tiny_model):  # noqa: F811
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    engine = Engine(tiny_model[0], translation=False)
+    clips = [prepare(c, engine) for c in synthetic_clips(2, 96, 1)]
+    batch = Sampler(clips, 64, 32, 2, 0).next()
+    net = TranslationNet({"hidden": 16, "layers": 1, "dropout": 0.0})
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    tc = {"scales": [1, 4, 16]}
+    with torch.no_grad():
+        c0, v0 = step_losses(net, batch, tc, 0.0)
+    for _ in range(80):
+        lc, lv = step_losses(net, batch, tc, 0.0)
+        opt.zero_grad()
+        (lc + lv).backward()
+        opt.step()
+    assert float(lv) < float(v0) / 3 and float(lc) < float(c0)
+
+
+def _weights(folder):
+    st = torch.load(folder / "last.pt", weights_only=False)
+    return st["step"], st["model"]
+
+
+def test_a_killed_run_resumes_to_the_same_weights_and_exports(tiny_model, tmp_path):  # noqa: F811
+    pose = str(tiny_model[0])
+    a, b = tmp_path / "a", tmp_path / "b"
+    common = ["--config", TINY, "--synthetic", "2", "--pose-model", pose]
+    assert train_main(common + ["--out", str(a)]) == 0
+    assert train_main(common + ["--out", str(b), "--steps", "5"]) == 0
+    assert _weights(b)[0] == 5
+    assert train_main(common + ["--out", str(b)]) == 0
+    (sa, wa), (sb, wb) = _weights(a), _weights(b)
+    assert sa == sb == 8
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+    assert json.loads((b / "run.json").read_text())["pose_model"] == pose
+
+    out = tmp_path / "export" / "translation.onnx"
+    assert export_main(["--checkpoint", str(a / "best.pt"), "--out", str(out), "--no-metrics", "--no-link"]) == 0
+    model = TranslationModel(out)
+    card = model.card
+    assert card["kind"] == "translation" and card["training"]["steps"] == 8
+    assert card["training"]["command"].startswith("python -m models.translation_train")
+    assert max(card["export"]["parity_max_abs_diff"].values()) < 1e-4
