@@ -180,10 +180,14 @@ def _reopen_and_add_own(path, since, own):
         return kept
 
 
+def _save_copy(filepath):
+    bpy.ops.wm.save_as_mainfile(filepath=str(filepath), compress=True, copy=True)
+
+
 def _write_atomically(path):
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.blend")
     try:
-        bpy.ops.wm.save_as_mainfile(filepath=str(tmp), compress=True, copy=True)
+        _save_copy(tmp)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -230,5 +234,5 @@ def save_merged(path, since, scene=None, timeout=LOCK_TIMEOUT_S, own=None):
             return WriteReport(path, appended)
     except LockTimeout as exc:
         fallback = _fallback_path(path)
-        bpy.ops.wm.save_as_mainfile(filepath=str(fallback), compress=True, copy=True)
+        _save_copy(fallback)
         raise GaipError(f"{exc}; nothing was written to it: the baked takes are saved in {fallback}") from None

@@ -170,26 +170,16 @@ def test_invalid_keys_change_nothing(setup):
     assert_unchanged(before, snapshot(s.obj))
 
 
-class _BpyWithFailingSave:
-    """bpy as the bake command sees it, except that saving writes half a file and then fails."""
-
-    def __init__(self, real):
-        self._real = real
-        wm = types.SimpleNamespace(open_mainfile=real.ops.wm.open_mainfile, read_homefile=real.ops.wm.read_homefile,
-                                   save_as_mainfile=self._save)
-        self.ops = types.SimpleNamespace(wm=wm)
-
-    def _save(self, filepath, **kwargs):
-        with open(filepath, "wb") as f:
-            f.write(b"BLENDER-v500" + b"\0" * 1000)
-        raise RuntimeError("Error: cannot write: No space left on device")
-
-    def __getattr__(self, name):
-        return getattr(self._real, name)
+def _half_a_file_then_no_space(filepath):
+    """What a save on a full disk does: part of the file is written, then it fails."""
+    with open(filepath, "wb") as f:
+        f.write(b"BLENDER-v500" + b"\0" * 1000)
+    raise RuntimeError("Error: cannot write: No space left on device")
 
 
 def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_path, capsys):
     """The command writes the .blend atomically: a failed save or a cancel leaves the old file as it was."""
+    from gaip_mocap.blender import blend_file
     from gaip_mocap.devtools.commands import bake as bake_cmd
     from gaip_mocap.devtools import bpy_process as blender_layer
 
@@ -201,7 +191,7 @@ def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_pa
                                  model=None, scheme="smpl", threads=1)
     cli_baking = blender_layer.load_extension().blender.baking
     monkeypatch.setattr(cli_baking, "get_engine", lambda *a, **k: s.engine)
-    monkeypatch.setattr(blender_layer, "import_bpy", lambda: _BpyWithFailingSave(bpy))
+    monkeypatch.setattr(blend_file, "_save_copy", _half_a_file_then_no_space)
     assert bake_cmd.run(args) == 1
     err = capsys.readouterr().err
     assert f"error: {out}: could not write the .blend (cannot write: No space left on device)" in err
@@ -209,7 +199,8 @@ def test_bake_command_never_damages_an_existing_blend(setup, monkeypatch, tmp_pa
     assert digest(out) == good
     assert sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".blend") == ["takes.blend"]  # no temp file
 
-    monkeypatch.setattr(blender_layer, "import_bpy", lambda: bpy)
+    monkeypatch.undo()
+    monkeypatch.setattr(cli_baking, "get_engine", lambda *a, **k: s.engine)
     monkeypatch.setattr(cli_baking, "solve_take", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
     with pytest.raises(KeyboardInterrupt):  # Ctrl-C: __main__ turns it into exit status 130
         bake_cmd.run(args)
