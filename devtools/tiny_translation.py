@@ -15,12 +15,13 @@ def export_tiny_translation(path, hidden=8, seed=0):
     import torch
 
     from gaip_mocap.models.translation_export import export_onnx
+    from gaip_mocap.models.translation_graph import LeanTranslationGraph
     from gaip_mocap.models.translation_net import TranslationGraph, TranslationNet
     torch.manual_seed(seed)
     graph = TranslationGraph(TranslationNet({"hidden": hidden, "layers": 1, "dropout": 0.0})).eval()
     with warnings.catch_warnings():  # the legacy exporter's deprecation and GRU tracer warnings
         warnings.simplefilter("ignore")
-        export_onnx(graph, path)
+        export_onnx(LeanTranslationGraph(graph.net).eval(), path)  # the shipped form
     write_card(path, version=f"test-translation-h{hidden}-s{seed}", name="translation", kind="translation",
                fusion={"low": DEFAULT_LOW, "high": DEFAULT_HIGH})
     return Path(path), graph

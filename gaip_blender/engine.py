@@ -98,7 +98,8 @@ class Engine:
         pose, joints, contact, velocity = (self._offline if mode == "offline" else self._online)(ori, acc, tm)
         trans = None
         if tm is not None:
-            trans = root_motion.take_translation(contact, velocity, joints, self.fps, floor, tm.low, tm.high)
+            trans = root_motion.take_translation(contact, velocity, joints, self.fps, floor, tm.low, tm.high,
+                                                 tm.foot_weight)
         return Solution(pose, joints, filled, trans, contact)
 
     def solve_offline(self, ori, acc, valid=None):
@@ -189,7 +190,8 @@ class OnlineStream:
         self.engine = engine
         self.translation = engine.translation if translation else None
         tm = self.translation
-        self.tracker = None if tm is None else root_motion.RootTracker(engine.fps, floor, tm.low, tm.high)
+        self.tracker = None if tm is None else root_motion.RootTracker(engine.fps, floor, tm.low, tm.high,
+                                                                       tm.foot_weight)
         self.holder = SampleHolder()
         w = op.WINDOW
         self._ori = np.zeros((1, 2 * w, 6, 3, 3), np.float32)

@@ -5,10 +5,12 @@ probability that each foot is on the ground (`contact` (T,2), left, right) and a
 (`velocity` (T,3), m/s, SMPL world frame, y up). The pose graph's `joints` (T,24,3) are root-relative
 and world-oriented, so a foot that stands still in the world moves the root by minus its own motion
 relative to the root:  v_foot(t) = -(j_f(t) - j_f(t-1)) * fps. The supporting foot is the more
-likely one; its contact probability p gives the weight w = clip((p - low) / (high - low), 0, 1) and
-the root velocity is  w * v_foot + (1 - w) * velocity  (TransPose's fusion, docs/references.md).
-At w = 1 the planted foot's world position does not move at all, vertically too: stairs, sitting
-down and standing up come from the foot, jumps from the velocity branch. Nothing clamps to a floor
+likely one; its contact probability p gives the weight w = foot_weight * clip((p - low) / (high -
+low), 0, 1) and the root velocity is  w * v_foot + (1 - w) * velocity  (TransPose's fusion,
+docs/references.md#root-translation; TransPose's foot_weight is 1). At w = 1 the planted foot's world
+position does not move at all, vertically too: stairs, sitting down and standing up come from the
+foot, jumps from the velocity branch; a foot_weight under 1 lets the velocity branch correct the
+stride (less drift) at the price of a planted foot sliding by that share of the difference. Nothing clamps to a floor
 unless asked (`floor=True`: the lowest foot joint is kept at or above the rest pose's floor).
 
 Positions follow SMPL's `trans`: the pelvis' world position is REST_OFFSETS[0] + trans. A take starts
@@ -25,6 +27,7 @@ KEY_MODES = ("on", "inplace", "off")
 FOOT_JOINTS = (10, 11)          # left_foot, right_foot (toe bases): the contact points
 LOWEST_JOINTS = (7, 8, 10, 11)  # ankles and feet: what stands on the floor
 DEFAULT_LOW, DEFAULT_HIGH = 0.5, 0.9
+DEFAULT_FOOT_WEIGHT = 1.0
 FLOOR_Y = float(rest_joints()[list(LOWEST_JOINTS), 1].min())  # rest pose floor height (SMPL y)
 PELVIS_Y = float(REST_OFFSETS[0][1])
 
@@ -46,7 +49,8 @@ def floor_height(joints):
     return FLOOR_Y - PELVIS_Y - low
 
 
-def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT_LOW, high=DEFAULT_HIGH):
+def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT_LOW, high=DEFAULT_HIGH,
+                   foot_weight=DEFAULT_FOOT_WEIGHT):
     """(T,3) root velocity in m/s. contact (T,2), velocity (T,3), joints (T,24,3); prev_joints (24,3):
     the joints of the frame before the first (None: the first frame has no foot velocity, only the
     network's)."""
@@ -58,7 +62,7 @@ def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT
     v_feet = -(feet - before) * fps                                              # (T,2,3)
     side = np.argmax(contact, axis=1)
     rows = np.arange(len(contact))
-    w = contact_weight(contact[rows, side], low, high)
+    w = foot_weight * contact_weight(contact[rows, side], low, high)
     if prev_joints is None and len(w):
         w[0] = 0.0
     return w[:, None] * v_feet[rows, side] + (1.0 - w[:, None]) * velocity
@@ -73,13 +77,14 @@ def integrate(velocity, fps, start):
     return np.asarray(start, dtype=np.float64) + np.cumsum(v, axis=0) / fps
 
 
-def take_translation(contact, velocity, joints, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH):
+def take_translation(contact, velocity, joints, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH,
+                     foot_weight=DEFAULT_FOOT_WEIGHT):
     """trans (T,3) of a whole take (offline or the online outputs of a whole take)."""
     joints = np.asarray(joints, dtype=np.float64)
-    v = fused_velocity(contact, velocity, joints, fps, None, low, high)
+    v = fused_velocity(contact, velocity, joints, fps, None, low, high, foot_weight)
     if not floor:
         return integrate(v, fps, start_translation(joints[0]))
-    tracker = RootTracker(fps, floor=True, low=low, high=high)
+    tracker = RootTracker(fps, floor=True, low=low, high=high, foot_weight=foot_weight)
     return np.stack([tracker.step(c, vv, j) for c, vv, j in zip(contact, velocity, joints)]) if len(v) else v
 
 
@@ -88,8 +93,9 @@ class RootTracker:
     trans (3,). With floor=True the height never lets a foot joint sink below the floor, and the
     clamped height is what the next frame continues from."""
 
-    def __init__(self, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH):
+    def __init__(self, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH, foot_weight=DEFAULT_FOOT_WEIGHT):
         self.fps, self.floor, self.low, self.high = float(fps), bool(floor), low, high
+        self.foot_weight = foot_weight
         self.reset()
 
     def reset(self):
@@ -105,7 +111,7 @@ class RootTracker:
                 pos[[0, 2]] = np.asarray(self.origin, dtype=np.float64)[[0, 2]]
         else:
             v = fused_velocity(np.asarray(contact)[None], np.asarray(velocity)[None], joints[None], self.fps,
-                               self.prev_joints, self.low, self.high)[0]
+                               self.prev_joints, self.low, self.high, self.foot_weight)[0]
             pos = self.position + v / self.fps
         if self.floor:
             pos[1] = max(pos[1], floor_height(joints[None])[0])

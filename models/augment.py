@@ -22,15 +22,12 @@ sees real neighbours) and cut back:
   imu_synth.synthesize_from_fk) with a seed drawn per window: noise, bias, mounting, site, jitter.
 Mirroring stays `data.mirror` (every clip and its mirror image, as before).
 
-    python -m models.augment --config models/configs/cpu48p_aug.json [--cache DIR | --synthetic N]
-                             [--steps 8] [--batches 40]
-measures training throughput (frames/s) with and without the config's augmentation, same model and
-batches, interleaved on this machine.
+    python -m models.augment_bench --config models/configs/cpu48p_aug.json [--cache DIR | --synthetic N]
+                                   [--steps 8] [--batches 40]
+measures throughput (frames/s) with and without the config's augmentation on this machine: the sampler
+alone, and whole training steps (sampler + forward/backward; same model, the two interleaved after 3
+warm-up rounds; data_share = the sampler's part of a step).
 """
-import argparse
-import json
-import sys
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -186,73 +183,3 @@ def augmented_window(clip, start, window, aug, rng, choice=None):
     cut = slice(MARGIN, MARGIN + window)
     out = {"ori": ori[cut], "acc": acc[cut], "rel_rot": rel_rot[cut], "rel_pos": rel_pos[cut]}
     return {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in out.items()}, choice
-
-
-# ---------------------------------------------------------------- throughput bench
-def bench(cfg, clips, steps, batches, log=print):
-    """frames/s of the sampler alone and of whole training steps, without and with cfg["augment"]."""
-    import torch
-
-    from .data import WindowSampler
-    from .discriminator import Discriminator
-    from .regressor import build_model
-    from .train import train_settings, train_step
-
-    dc, tc = cfg["data"], train_settings(cfg)
-    aug = Augment.from_config(cfg.get("augment"))
-    if aug is None:
-        raise InputError("the config switches no augmentation on", field="augment")
-    torch.set_num_threads(int(cfg.get("threads", 2)))
-    samplers = {name: WindowSampler(clips, dc["window"], dc["step"], dc["batch"], cfg["seed"], augment=a)
-                for name, a in (("plain", None), ("augmented", aug))}
-    frames = dc["window"] * dc["batch"]
-    res = {"window": dc["window"], "batch": dc["batch"], "augment": cfg["augment"]}
-    for name, s in samplers.items():          # data alone
-        t = time.perf_counter()
-        for _ in range(batches):
-            s.next()
-        res[f"sampler_{name}_frames_per_s"] = round(batches * frames / (time.perf_counter() - t))
-    torch.manual_seed(cfg["seed"])
-    model = build_model(cfg["model"])
-    disc = Discriminator(**cfg.get("disc", {})) if tc["use_adv"] else None
-    opt_g = torch.optim.Adam(model.parameters(), lr=1e-4)
-    opt_d = torch.optim.Adam(disc.parameters(), lr=1e-4) if disc else None
-    spent = {"plain": 0.0, "augmented": 0.0}
-    for i in range(steps + 1):                # interleaved, so load changes hit both alike
-        for name, s in samplers.items():
-            t = time.perf_counter()
-            train_step(model, disc, opt_g, opt_d, s.next(), 1, 0, tc)
-            if i:                             # the first round warms up
-                spent[name] += time.perf_counter() - t
-    for name in spent:
-        res[f"train_{name}_frames_per_s"] = round(steps * frames / spent[name])
-    res["train_ratio"] = round(res["train_augmented_frames_per_s"] / res["train_plain_frames_per_s"], 3)
-    res["sampler_ratio"] = round(res["sampler_augmented_frames_per_s"] / res["sampler_plain_frames_per_s"], 3)
-    log(json.dumps(res, indent=1))
-    return res
-
-
-def main(argv=None):
-    from .data import prepare, read_cache, synthetic_clips
-    from .train import apply_overrides, load_config
-
-    ap = argparse.ArgumentParser(prog="python -m models.augment", description="augmentation throughput bench")
-    ap.add_argument("--config", required=True)
-    ap.add_argument("--cache", help="corpus cache (default: config data.cache)")
-    ap.add_argument("--synthetic", type=int, default=0, metavar="N", help="N synthetic clips instead")
-    ap.add_argument("--steps", type=int, default=8, help="training steps timed per variant")
-    ap.add_argument("--batches", type=int, default=40, help="sampler batches timed per variant")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    args = ap.parse_args(argv)
-    cfg = apply_overrides(load_config(args.config), args.set)
-    if args.synthetic:
-        clips = [prepare(c) for c in synthetic_clips(args.synthetic, 600, cfg["seed"])]
-    else:
-        clips = [prepare(c) for c in read_cache(args.cache or cfg["data"]["cache"],
-                                                cfg["data"].get("train_split", "train"), mirror=False)]
-    bench(cfg, clips, args.steps, args.batches)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

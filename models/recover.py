@@ -17,6 +17,8 @@ is folded into it. This inverts the folding into a CascadeRegressor that compute
   over training windows (what those heads were trained to predict), and the next stage's Linear
   columns solved so that the product is exactly the folded map again.
 The discriminator is not in the graph: the checkpoint has none (a fine-tune starts a fresh one).
+Fine-tune it with model.dropout 0: the dropout sat after the s-GC, and on the folded Linear's raw
+inputs it is a different perturbation, one the weights never saw (train-mode L_rot ~80x eval's).
 The report gives the parity of the recovered model's exported graph with the shipped one and the
 recovered heads' position errors.
 """

@@ -1,14 +1,18 @@
 """Export a trained translation checkpoint to ONNX, write its card and link it from the pose card.
 
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
-           [--pose-card models/gaip.json] [--version 1.0.0] [--cache DIR] [--no-metrics] [--no-link]
+           [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--cache DIR] [--no-metrics]
+           [--no-link]
 
-The graph is models/translation_net.TranslationGraph through torch.onnx.export (opset 17, dynamic B
-and T); the card (models/translation.json) holds the I/O spec (gaip_blender.translation.CONTRACT), the
+The graph is models/translation_graph.LeanTranslationGraph (the same function as
+translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
+nodes; --torch-graph exports TranslationGraph as it is) through torch.onnx.export (opset 17, dynamic B
+and T); parity with TranslationGraph is checked on random input at batch 2 and 1; the card (models/translation.json) holds the I/O spec (gaip_blender.translation.CONTRACT), the
 fusion thresholds, the training command/config/commit, the pose model the network was trained on,
 the parity torch vs onnxruntime, and, unless --no-metrics, the figures of models.translation_eval
 (validation, held-out and cross-lab clips, offline and online, per activity, beside the baselines).
 --no-link leaves the pose card alone; otherwise it gains "translation": {"onnx_file", "sha256"}.
+--foot-weight goes into the card's fusion block (choose it with python -m models.translation_fusion).
 """
 import argparse
 import json
@@ -21,10 +25,11 @@ import numpy as np
 import torch
 
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
-from gaip_mocap.gaip_blender.root_motion import DEFAULT_HIGH, DEFAULT_LOW
+from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW
 
 from .export import OPSET
 from .onnx_run import ort_session
+from .translation_graph import LeanTranslationGraph
 from .translation_net import TranslationGraph, TranslationNet
 
 IO_SPEC = {
@@ -95,10 +100,13 @@ def main(argv=None):
     ap.add_argument("--cache", help="corpus cache for the metrics (default: the config's)")
     ap.add_argument("--no-metrics", action="store_true")
     ap.add_argument("--no-link", action="store_true", help="do not name the graph in the pose card")
+    ap.add_argument("--torch-graph", action="store_true", help="export TranslationGraph as it is (not the lean form)")
+    ap.add_argument("--foot-weight", type=float, default=DEFAULT_FOOT_WEIGHT,
+                    help="share of the planted foot's velocity at full contact (default 1: TransPose's fusion)")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     graph, st = load_checkpoint(args.checkpoint)
-    out = export_onnx(graph, args.out)
+    out = export_onnx(graph if args.torch_graph else LeanTranslationGraph(graph.net).eval(), args.out)
     sess = ort_session(out)
     rng = np.random.default_rng(0)
     par = {"random": parity(graph, sess, *random_inputs(rng, 2, 64)),
@@ -113,7 +121,11 @@ def main(argv=None):
         "description": "root translation: foot contacts + root velocity (TransPose-style fusion), "
                        "models/translation_net.py; docs/dev-interfaces.md",
         "bytes": out.stat().st_size, "io": IO_SPEC,
-        "fusion": {"low": DEFAULT_LOW, "high": DEFAULT_HIGH},
+        "fusion": {"low": DEFAULT_LOW, "high": DEFAULT_HIGH, "foot_weight": args.foot_weight,
+                   "foot_weight_chosen_by": f"python -m models.translation_fusion --checkpoint {args.checkpoint} "
+                                            "(training split's walking/running clips: lowest drift with foot "
+                                            "skating <= 1 cm/s)" if args.foot_weight != DEFAULT_FOOT_WEIGHT
+                   else "TransPose's plain fusion"},
         "command": run.get("command"), "commit": run.get("git_commit"),
         "training": {"command": run.get("command"), "config": cfg, "config_path": run.get("config_path"),
                      "git_commit": run.get("git_commit"), "steps": st["step"],
@@ -123,7 +135,8 @@ def main(argv=None):
                      "pose_model": {"file": run.get("pose_model"), "sha256": run.get("pose_model_sha256")},
                      "clips": {k: run.get(k) for k in ("train_clips", "train_frames", "val_clips", "holdout_clips")}},
         "export": {"command": "python -m models.translation_export " + " ".join(argv if argv is not None else sys.argv[1:]),
-                   "parity_max_abs_diff": par, "graph": "torch.onnx.export"},
+                   "parity_max_abs_diff": par,
+                   "graph": "translation_net.TranslationGraph" if args.torch_graph else "translation_graph.LeanTranslationGraph"},
     }
     card_path = out.with_suffix(".json")
     write_card(out, card_path, version=args.version, name="translation", fps=60, **extra)

@@ -55,17 +55,29 @@ def test_the_evaluated_root_follows_the_engine_within_a_millimetre(walk_baked):
     assert abs(heads[:, 0, 2].mean() - heads[0, 0, 2]) < 0.1           # up stayed up: no sinking or rising
 
 
-def test_the_foot_the_engine_plants_stays_put_in_the_scene(walk_baked):
+def test_the_foot_the_engine_plants_stays_put_in_the_scene(walk_baked, shipped_engine):
     _, solved, heads = walk_baked
-    tm = ext.blender.baking.get_engine(None).translation
+    # Blender's feet are the engine's: root translation + its root-relative joints, within 1 mm
+    rec = ext.gaip_blender.importers.load_imu_file(WALK)
+    sol = shipped_engine.solve(rec.require_calibrated(), rec.acc, rec.valid)
+    feet_world = (REST_OFFSETS[0] + sol.trans)[:, None] + sol.joints[:, list(root_motion.FOOT_JOINTS)]
+    assert np.abs(heads[:, 1:] - feet_world @ SMPL_TO_BLENDER.T).max() < MM
+    # where the engine plants a foot (full contact weight) it stays put: well under the contact speed
+    tm = shipped_engine.translation
     side = np.argmax(solved.contact, axis=1)
     locked = root_motion.contact_weight(solved.contact[np.arange(len(side)), side], tm.low, tm.high) >= 1.0
     locked[0] = False
     assert locked.mean() > 0.3, locked.mean()                          # walking: a foot is down most of the time
-    feet = heads[:, 1:]
     rows = np.flatnonzero(locked)
-    step = np.linalg.norm(feet[rows, side[rows]] - feet[rows - 1, side[rows]], axis=-1)
-    assert step.max() < MM, step.max()
+    speed = np.linalg.norm(heads[rows, 1 + side[rows]] - heads[rows - 1, 1 + side[rows]], axis=-1) * solved.fps
+    assert speed.max() < root_truth.CONTACT_SPEED, speed.max()
+    assert speed.mean() < 0.2 * root_truth.CONTACT_SPEED, speed.mean()
+    # with TransPose's plain fusion (foot_weight 1) the planted foot does not move at all
+    plain = root_motion.take_translation(sol.contact, np.zeros((len(sol.trans), 3)), sol.joints, solved.fps,
+                                         low=tm.low, high=tm.high, foot_weight=1.0)
+    feet_plain = (REST_OFFSETS[0] + plain)[:, None] + sol.joints[:, list(root_motion.FOOT_JOINTS)]
+    step = np.linalg.norm(feet_plain[rows, side[rows]] - feet_plain[rows - 1, side[rows]], axis=-1)
+    assert step.max() < 1e-9
 
 
 def test_feet_are_slow_while_the_ground_truth_has_them_on_the_ground(walk_baked):
@@ -132,3 +144,35 @@ def test_a_model_without_translation_bakes_in_place_and_says_so_once(extension, 
     notes = [ln for ln in lines if ln.startswith("note")]
     assert len(notes) == 1 and "in place" in notes[0]
     assert len(_location_curves(obj)) == 3
+
+
+def test_retargeting_carries_the_path_scaled_to_the_rig(extension, shipped_engine):
+    from gaip_mocap.gaip_blender import retarget_rig as rr
+    from gaip_mocap.gaip_blender.fk import forward_kinematics
+    from test_retarget_rig_blender import build_rig
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    scene = bpy.context.scene
+    baking, retarget = ext.blender.baking, ext.blender.retarget_apply
+    results, src = baking.bake_files(scene, [WALK], shipped_engine, "offline", baking.NEW)
+    n = results[0].frames
+    local, trans = retarget.smpl_motion_from_armature(src, 1, n)      # what the retarget operator reads
+    solved = ext.gaip_blender.take_solve.solve_take(WALK, shipped_engine, "offline")
+    assert np.abs(trans - solved.trans).max() < 1e-4
+    rig = build_rig(scene.collection, ["mixamorig:" + b for b in rr.MIXAMO], 30.0, scale=0.8, unit=100.0,
+                    rng=np.random.default_rng(1))
+    _, bmap = rr.detect_preset([b.name for b in rig.data.bones])
+    retarget.retarget_onto(rig, local, trans, bmap, "Walk_rig")
+    plan = rr.RetargetPlan(bmap, *retarget.read_rest(rig))
+    _, pos = forward_kinematics(local, trans)
+    hips = []
+    for f in (1, n // 2, n):
+        scene.frame_set(f)
+        ev = rig.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        hips.append(np.array(rig.matrix_world @ ev.pose.bones["mixamorig:Hips"].head))
+        want = np.array(rig.matrix_world.to_3x3()) @ (plan.scale * plan.frame @ pos[f - 1, 0])
+        np.testing.assert_allclose(hips[-1], want, atol=1e-3)
+    smpl_travel = np.linalg.norm(pos[-1, 0] - pos[0, 0])
+    rig_travel = np.linalg.norm(hips[-1] - hips[0])
+    size = plan.scale * np.linalg.norm(np.array(rig.matrix_world.to_3x3())[:, 0])  # rig units -> metres too
+    assert smpl_travel > 2.0 and rig_travel == pytest.approx(size * smpl_travel, rel=1e-3)
+    assert abs(size - 1.0) > 0.05                                       # the rig's legs differ from SMPL's

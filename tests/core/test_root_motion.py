@@ -85,3 +85,20 @@ def test_live_tracker_equals_the_whole_take(floor):
     tracker.origin = np.array([2.0, 9.0, -1.0])      # a restarted stream continues from there (x, z)
     again = tracker.step(contact[0], velocity[0], joints[0])
     np.testing.assert_allclose(again[[0, 2]], [2.0, -1.0])
+
+
+def test_foot_weight_lets_the_velocity_correct_the_stride():
+    joints = stepping_joints(120)
+    contact = np.zeros((120, 2))
+    contact[:, 0] = 1.0
+    velocity = np.tile([0.0, 0.0, 1.0], (120, 1))
+    plain = RM.take_translation(contact, velocity, joints, FPS)
+    mixed = RM.take_translation(contact, velocity, joints, FPS, foot_weight=0.9)
+    feet = world_feet(mixed, joints)
+    slide = np.linalg.norm(np.diff(feet[:, 0], axis=0), axis=-1) * FPS
+    foot_only = RM.fused_velocity(contact, velocity, joints, FPS)
+    expect = 0.9 * foot_only + 0.1 * velocity
+    np.testing.assert_allclose(RM.fused_velocity(contact, velocity, joints, FPS, foot_weight=0.9), expect)
+    assert np.abs(plain - mixed).max() > 0.05
+    # the planted foot slides by the velocity branch's share of the difference, no more
+    np.testing.assert_allclose(slide, 0.1 * np.linalg.norm(velocity - foot_only, axis=-1)[1:], atol=1e-9)

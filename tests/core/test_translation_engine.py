@@ -88,12 +88,13 @@ def test_the_pose_graph_is_no_translation_graph(tiny_model, tmp_path):  # noqa: 
         TranslationModel(onnx_path)
 
 
-def test_bad_fusion_thresholds_are_refused(tiny_pair, tmp_path):  # noqa: F811
+@pytest.mark.parametrize("fusion", [{"low": 0.9, "high": 0.5}, {"foot_weight": 1.5}])
+def test_bad_fusion_settings_are_refused(tiny_pair, tmp_path, fusion):  # noqa: F811
     folder = tmp_path / "m"
     shutil.copytree(tiny_pair[0].parent, folder)
     card = folder / "translation.json"
     data = json.loads(card.read_text())
-    data["fusion"] = {"low": 0.9, "high": 0.5}
+    data["fusion"] = fusion
     card.write_text(json.dumps(data))
     with pytest.raises(ModelError, match="fusion"):
         TranslationModel(folder / "translation.onnx")
