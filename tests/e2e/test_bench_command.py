@@ -1,5 +1,6 @@
-"""`python -m gaip_blender bench --quick --json` runs (bpy and torch in one process) and writes
-exactly the documented keys with positive figures. Speed itself is not asserted (shared CI machines)."""
+"""`python -m gaip_blender bench --quick --json` runs (bpy and torch in one process) and writes the
+documented keys: today's figures, positive, plus the root-translation keys (added, never renamed).
+Speed itself is not asserted (shared CI machines)."""
 import json
 import subprocess
 import sys
@@ -24,7 +25,9 @@ def test_bench_quick_writes_the_documented_json(tiny_model, tmp_path):
                           "--model", str(tiny_model[0])], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     figures = json.loads(out.read_text())
-    assert set(figures) == KEYS
-    assert all(v > 0 for v in figures.values())
+    # the tiny model has no translation graph: the translation flags say so and nothing else appears
+    assert set(figures) == KEYS | {"translation", "bake_10min_translation"}
+    assert all(figures[k] > 0 for k in KEYS)
+    assert figures["translation"] == 0.0 and figures["bake_10min_translation"] == 0.0
     for label in ("1. offline", "2. online p50", "online p99", "3. keys/s", "4. 10-minute take"):
         assert label in res.stdout
