@@ -5,8 +5,10 @@
 PATH is a .gtake file when there is exactly one motion file, otherwise a folder that receives one
 take per motion file (folder structure of each SOURCE folder kept). The raw quaternion of a
 synthesised take is the model-frame sensor orientation and its calibration is the identity.
---noise: none (default), light, realistic, or key=value,... with keys acc (m/s^2), ori (deg),
-bias (m/s^2), mount (deg), site (cm), jitter (ms).
+--noise: none (default), light, realistic, field (realistic, strapped on 10-20 deg off; the take keeps
+the identity calibration, so the offsets stay uncorrected), or key=value,... with keys acc (m/s^2),
+ori (deg), bias (m/s^2), mount (deg), site (cm), jitter (ms), mount_min / mount_max (deg, an angle
+range about a random axis); "PRESET,key=value" starts from a preset.
 """
 import sys
 import zlib
