@@ -32,6 +32,44 @@ def default_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+_REALTIME = {}
+
+
+def realtime_shortfall():
+    """None if this machine can generate six WitMotion streams at 60 Hz with room to spare, else why not.
+
+    The real-time tests compare counts and rates against the wall clock; they only mean something where
+    the simulator itself keeps up. Measured, not assumed: the time one simulator sample takes here."""
+    if "why" not in _REALTIME:
+        import time
+
+        import numpy as np
+
+        from gaip_mocap.gaip_blender.devices.simulator import Simulator
+        from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+        t = np.arange(121)[:, None, None] / 60.0
+        ori = axis_angle_to_matrix(0.5 * np.sin(t + np.zeros((6, 3))))
+        sim = Simulator(ori, np.zeros((121, 6, 3)), protocol="witmotion", seed=0, calibration_phase=False)
+        sim.port_bytes(0, 0.5)
+        n, t0 = 60, time.perf_counter()
+        for k in range(n):
+            sim.port_bytes(k % 6, k / 60.0)
+        per_sample = (time.perf_counter() - t0) / n
+        share = per_sample * 6 * 60  # of one core, for six sensors at 60 Hz
+        _REALTIME["why"] = None if share < 0.5 else (
+            f"this machine is too slow for real-time checks: one simulated sample takes {per_sample * 1e3:.2f} ms, "
+            f"so six sensors at 60 Hz need {share:.0%} of a core for the simulator alone")
+    return _REALTIME["why"]
+
+
+@pytest.fixture(autouse=True)
+def _needs_real_time(request):
+    if request.node.get_closest_marker("realtime") is not None:
+        why = realtime_shortfall()
+        if why:
+            pytest.skip(why)
+
+
 @pytest.fixture(scope="session")
 def bpy():
     return pytest.importorskip("bpy")

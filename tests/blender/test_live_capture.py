@@ -99,6 +99,7 @@ def live_scene(extension, empty_scene, tiny_model, tmp_path):
         bpy.ops.gaip.live_disconnect()
 
 
+@pytest.mark.realtime
 def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, tiny_model, tmp_path):
     scene, obj = live_scene
     s = scene.gaip_live

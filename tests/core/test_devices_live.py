@@ -12,6 +12,9 @@ from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 from test_calibration import smooth_motion
 
 
+pytestmark = pytest.mark.realtime
+
+
 def specs(sim):
     return specs_for_ports(sim.protocol, sim.paths)
 

@@ -131,6 +131,7 @@ def cleanup():
         x.close() if isinstance(x, Simulator) else x.stop()
 
 
+@pytest.mark.realtime
 def test_connect_calibrate_record_10s_stop_resolve(tmp_path, any_engine, cleanup):
     engine = any_engine
     ori, acc = dance()
@@ -209,6 +210,7 @@ def test_connect_calibrate_record_10s_stop_resolve(tmp_path, any_engine, cleanup
     assert mean_dist_cm(rec.poses[core], solved_on.pose[core]) < 0.01
 
 
+@pytest.mark.realtime
 def test_unplug_mid_take_keeps_every_frame_shows_lost_and_resumes(tmp_path, engine, cleanup):
     ori, acc = smooth_motion(T=8 * 60)
     sim = Simulator(ori, acc, protocol="witmotion", seed=4, calibration_phase=False, link_dir=str(tmp_path),
@@ -254,6 +256,7 @@ def test_unplug_mid_take_keeps_every_frame_shows_lost_and_resumes(tmp_path, engi
     assert rec.missing_poses == 0
 
 
+@pytest.mark.realtime
 def test_garbage_burst_no_crash_bounded_loss(tmp_path, engine, cleanup):
     ori, acc = smooth_motion(T=4 * 60)
     sim = Simulator(ori, acc, protocol="gaip", seed=5, calibration_phase=False, keep_log=True).open()

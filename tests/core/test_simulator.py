@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import serial
 
 from gaip_mocap.gaip_blender import calibration as cal
@@ -87,6 +88,7 @@ def test_cli_reports_bad_input_clearly(tmp_path):
     assert r.returncode == 1 and "--drop" in r.stderr
 
 
+@pytest.mark.realtime
 def test_witmotion_rate_config_from_the_host_changes_the_sensor_rate(tmp_path):
     ori, acc = smooth_motion(T=301)
     sim = Simulator(ori, acc, protocol="witmotion", seed=3, calibration_phase=False, link_dir=str(tmp_path)).open()

@@ -6,6 +6,9 @@ import pytest
 from gaip_mocap.devtools.commands.soak import report, soak
 
 
+pytestmark = pytest.mark.realtime
+
+
 @pytest.mark.parametrize("protocol", ["gaip", "hipnuc"])
 def test_short_soak_ledger_adds_up(protocol):
     r = soak(minutes=0.2, speed=4, protocol=protocol, progress=lambda line: None)
