@@ -150,7 +150,7 @@ class Simulator:
         self.phases = [p for p in self.phases if p[2] > p[1]]
         self.duration = self.phases[-1][2]
         self._hub_clock = float(self.rng.uniform(0, 4000))      # hub uptime at start, seconds
-        hub = protocols.get(protocol).hub
+        hub = self.hub = protocols.get(protocol).hub
         n_ports = 1 if hub else self.n_sensors
         names = ["hub0"] if hub else [f"imu{i}" for i in range(n_ports)]
         self.ports = [_Port(os.path.join(link_dir, nm) if link_dir else None) for nm in names]
@@ -222,38 +222,31 @@ class Simulator:
         i = min(int(round((t - motion[1]) * self.fps)), len(self._valid) - 1)
         return self._valid[i]
 
-    def measure(self, t, sensors=None):
-        """Raw sensor readings at time t: (quat (S,4) sensor -> IMU world, f_sensor (S,3) m/s^2 with gravity,
-        R_IS (S,3,3)). sensors: compute only those rows (a WitMotion port's one sensor; the others are left
-        identity / zero). The random draws are the same either way."""
+    def measure(self, t):
+        """Raw sensor readings at time t: (quat (S,4) sensor -> IMU world, f_sensor (S,3) m/s^2 with gravity)."""
         r_ms, a_m = self.truth_model_frame(t)
-        n = self.n_sensors
-        rows = np.arange(n) if sensors is None else np.asarray(sensors, int)
-        r_gi_t = np.swapaxes(self.R_GI[rows], -1, -2)
-        r_is_rows = r_gi_t @ r_ms[rows]
+        r_gi_t = np.swapaxes(self.R_GI, -1, -2)
+        r_is = r_gi_t @ r_ms
         if self.noise_deg:
-            noise = self.rng.normal(scale=np.radians(self.noise_deg), size=(n, 3))
-            r_is_rows = r_is_rows @ axis_angle_to_matrix(noise[rows])
-        a_i = np.einsum("sij,sj->si", r_gi_t, a_m[rows]) + STANDARD_GRAVITY * UP
-        f_rows = np.einsum("sji,sj->si", r_is_rows, a_i)
+            r_is = r_is @ axis_angle_to_matrix(self.rng.normal(scale=np.radians(self.noise_deg), size=(self.n_sensors, 3)))
+        a_i = np.einsum("sij,sj->si", r_gi_t, a_m) + STANDARD_GRAVITY * UP
+        f = np.einsum("sji,sj->si", r_is, a_i)
         if self.acc_noise:
-            f_rows = f_rows + self.rng.normal(scale=self.acc_noise, size=(n, 3))[rows]
-        quat, f, r_is = np.tile([1.0, 0, 0, 0], (n, 1)), np.zeros((n, 3)), np.tile(np.eye(3), (n, 1, 1))
-        quat[rows], f[rows], r_is[rows] = matrix_to_quat(r_is_rows), f_rows, r_is_rows
+            f = f + self.rng.normal(scale=self.acc_noise, size=f.shape)
         for s in self.bad_gravity:
             f[s] *= 0.5
-        return quat, f, r_is
+        return matrix_to_quat(r_is), f, r_is
 
     # -- bytes
     def port_sensors(self, port):
-        return list(range(self.n_sensors)) if protocols.get(self.protocol).hub else [port]
+        return list(range(self.n_sensors)) if self.hub else [port]
 
     def frame_bytes(self, t):
         """Per-port bytes for every sensor's sample at time t (drops and garbage applied)."""
         return [self.port_bytes(p, t) for p in range(len(self.ports))]
 
     def port_bytes(self, port, t):
-        quat, f, r_is = self.measure(t, self.port_sensors(port))
+        quat, f, r_is = self.measure(t)
         present = self.source_valid(t)
         out = b""
         nodes = []          # HiPNUC: every node of this instant goes into one frame
