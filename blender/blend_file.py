@@ -85,7 +85,7 @@ def open_blend(path, timeout=LOCK_TIMEOUT_S):
             bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
         except RuntimeError as exc:  # a truncated or foreign file: bpy says "Error: ... Missing DNA block"
             raise _readable_error(path, exc) from None
-        return Synced(file_stamp(path), {k: {b.name for b in getattr(bpy.data, k)} for k in KINDS})
+        return _current_state(path)
 
 
 # What this Blender session last read from or wrote to its own file (set by the load/save handlers the
@@ -93,8 +93,12 @@ def open_blend(path, timeout=LOCK_TIMEOUT_S):
 _SESSION = {}
 
 
+def _session_names():
+    return {k: {b.name for b in getattr(bpy.data, k)} for k in KINDS}
+
+
 def _current_state(path):
-    return Synced(file_stamp(path), {k: {b.name for b in getattr(bpy.data, k)} for k in KINDS})
+    return Synced(file_stamp(path), _session_names())
 
 
 @bpy.app.handlers.persistent
@@ -175,7 +179,7 @@ def _reopen_and_add_own(path, since, own):
             bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
         except RuntimeError as exc:
             raise _readable_error(path, exc) from None
-        kept = {k: sorted({b.name for b in getattr(bpy.data, k)} - since.names.get(k, set())) for k in KINDS}
+        kept = {k: sorted(names - since.names.get(k, set())) for k, names in _session_names().items()}
         _append(mine, own, bpy.context.scene)
         return kept
 

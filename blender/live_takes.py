@@ -23,9 +23,9 @@ def port_specs(s):
     proto = protocols.get(s.protocol)
     if proto.hub:
         if len(paths) != 1:
-            raise InputError(f"{proto.label.split(' (')[0]} needs one port, got {len(paths)}", field="ports")
+            raise InputError(f"{proto.device} needs one port, got {len(paths)}", field="ports")
     elif len(paths) != len(IMU_NAMES):
-        raise InputError(f"{proto.label.split(' (')[0]} needs {len(IMU_NAMES)} ports in sensor order "
+        raise InputError(f"{proto.device} needs {len(IMU_NAMES)} ports in sensor order "
                          f"({', '.join(IMU_NAMES)}), got {len(paths)}", field="ports")
     return specs_for_ports(proto.name, paths)
 

@@ -12,6 +12,7 @@ class Protocol:
     description: str
     hub: bool  # True: one port carries all six sensors; False: one port per sensor
     baud: int
+    device: str  # what the user plugs in, for messages
 
     @property
     def enum_key(self):
@@ -21,11 +22,14 @@ class Protocol:
 GAIP, WITMOTION, HIPNUC = "gaip", "witmotion", "hipnuc"
 PROTOCOLS = {p.name: p for p in (
     Protocol(GAIP, "GAIP hub (one port)",
-             "One hub carrying all six sensors on one port, GAIP's text line protocol", True, 921600),
+             "One hub carrying all six sensors on one port, GAIP's text line protocol", True, 921600,
+             "GAIP hub"),
     Protocol(WITMOTION, "WitMotion (six ports)",
-             "Six WitMotion WT901-family sensors, one port each, 11-byte frames", False, 115200),
+             "Six WitMotion WT901-family sensors, one port each, 11-byte frames", False, 115200,
+             "WitMotion"),
     Protocol(HIPNUC, "HiPNUC HI221 hub (one port)",
-             "One HiPNUC HI221 receiver carrying the wireless nodes, binary frames with CRC", True, 115200),
+             "One HiPNUC HI221 receiver carrying the wireless nodes, binary frames with CRC", True, 115200,
+             "HiPNUC HI221 hub"),
 )}
 NAMES = tuple(PROTOCOLS)
 
