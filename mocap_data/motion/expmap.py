@@ -6,13 +6,13 @@ Offsets are ASF units x 70 (skeleton.json 'about'); the root position is in plai
 offsets divided by 70 (checked: standing root height = hip-joint drop + thigh + shin). ASF units are
 1/0.45 inch as in the CMU ASF files.
 """
-import json
 from pathlib import Path
 
 import numpy as np
 
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+from .json_file import read_json
 from .source import SourceMotion
 
 NAMES = ("root", "lhipjoint", "lfemur", "ltibia", "lfoot", "ltoes", "ltoes_end",
@@ -29,14 +29,7 @@ FPS = 120.0
 
 def load_skeleton(path):
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
-    except UnicodeDecodeError as exc:
-        raise InputError(f"not UTF-8 text ({exc.reason})", path=path) from None
+    doc = read_json(path)
     try:
         parents = np.array(doc["parent"], dtype=int)
         offsets = np.array(doc["offset"], dtype=np.float64)

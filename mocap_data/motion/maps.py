@@ -4,12 +4,13 @@ Format (docs/skeleton-map.md): {"format": "gaip-skeleton-map", "version": 1, "jo
 "rest": "zero" | "synthesize" | "auto" | {"tpose_frame": N} | {"tpose_file": PATH, "tpose_frame": N}, "units": "auto"|"m"|"cm"|"mm"|"inch"|<metres per unit>,
 "up": "auto"|"+y"|"-y"|"+z"|..., "hand_landmarks": {"left_thumb"|"left_index"|"left_pinky"|...: source}}.
 """
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.skeleton import JOINT_NAMES
+
+from .json_file import read_json
 
 MAP_DIR = Path(__file__).with_name("skeleton_maps")
 REQUIRED = ("pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
@@ -112,17 +113,7 @@ def load_map(spec):
     p = Path(spec)
     if not p.suffix and (MAP_DIR / f"{spec}.json").exists():
         p = MAP_DIR / f"{spec}.json"
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"cannot read skeleton map: {exc.strerror}", path=p) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON: {exc.msg}", path=p, line=exc.lineno) from None
-    except UnicodeDecodeError as exc:
-        raise InputError(f"not UTF-8 text ({exc.reason})", path=p) from None
-    except RecursionError:  # json nests one Python frame per level: 200,000 levels is not a map
-        raise InputError("nested too deeply to be a skeleton map", path=p) from None
-    return parse_map(doc, p)
+    return parse_map(read_json(p, "skeleton map"), p)
 
 
 def builtin_maps():
