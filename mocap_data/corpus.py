@@ -257,7 +257,8 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
     if loader is None or lister is None:
         from .motion import iter_motion_files, load_smpl_motion
         loader = loader or (lambda p: load_smpl_motion(p, fps=60.0))
-        lister = lister or iter_motion_files
+        # every clip, DeepMimic included: the filter below keeps cmu-deepmimic out unless asked
+        lister = lister or (lambda r: iter_motion_files(r, deepmimic=True))
     root, out = Path(root), Path(out)
     if not root.is_dir():
         raise InputError("corpus root is not a folder", path=root)
@@ -277,9 +278,6 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
             continue
         else:
             files.append((path, rel))
-    if include_deepmimic and (root / "cmu-deepmimic").is_dir() and not any(r.startswith("cmu-deepmimic/") for _, r in files):
-        print("note: --include-deepmimic: the mocap readers list no DeepMimic clips (format not supported)",
-              file=stream, flush=True)
     sizes = [p.stat().st_size for p, _ in files]
     progress = Progress(len(files), stream, every=every)
     clips, work, built, reused, failures, excluded = [], 0, 0, 0, 0, []

@@ -3,7 +3,10 @@
     motion = load_smpl_motion("clip.bvh")          # SmplMotion at 60 fps in SMPL's frame
     for path in iter_motion_files("../shared/data/mocap"): ...
 
-Formats: BVH, ASF/AMC, the cmu-expmap CSV (+ skeleton.json), DeepMimic JSON (low fidelity).
+Formats: BVH, ASF/AMC, the cmu-expmap CSV (+ skeleton.json), DeepMimic JSON on the humanoid3d
+character (deepmimic.py; low fidelity: 15 joints, 1-DoF knees and elbows, no wrists, hands or toes,
+30 fps). The corpus's `cmu-deepmimic` folder is listed only on request (`iter_motion_files(root,
+deepmimic=True)` or a root inside that folder): SOURCES.md says to use it last, or not at all.
 """
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,11 +63,22 @@ def load_smpl_motion(path, skeleton_map=None, fps=60.0):
 
 
 _SKIP = ("cmu-daz/standard.bvh",)  # the source's rest skeleton, not a take
+DEEPMIMIC_FOLDER = "cmu-deepmimic"     # the corpus's low-fidelity DeepMimic clips
 
 
-def iter_motion_files(root):
-    """Supported motion files under root (sorted): .bvh, .amc, and the expmap .txt files below a
-    skeleton.json. DeepMimic clips are not listed (not supported)."""
+def _is_json_motion(path):
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(64).lstrip().startswith(b"{")
+    except OSError:
+        return False
+
+
+def iter_motion_files(root, deepmimic=False):
+    """Supported motion files under root (sorted): .bvh, .amc, the expmap .txt files below a
+    skeleton.json, and DeepMimic JSON .txt files. DeepMimic clips inside a `cmu-deepmimic` folder below
+    root (the corpus's low-fidelity clips) are listed only with deepmimic=True; a root inside that
+    folder, or DeepMimic files elsewhere, are always listed."""
     root = Path(root)
     if root.is_file():
         yield root
@@ -81,3 +95,6 @@ def iter_motion_files(root):
         elif ext == ".txt":
             if any(r in p.parents for r in expmap_roots):
                 yield p
+            elif _is_json_motion(p):
+                if deepmimic or DEEPMIMIC_FOLDER not in p.relative_to(root).parts[:-1]:
+                    yield p
