@@ -42,9 +42,24 @@ def loss_rot(rot6d, tgt):                      # eq. 10
     return sq_l2(rot6d, tgt["rot6d"], (-2, -1))
 
 
-def loss_fk(rot6d, tgt):                       # eq. 11, FK with the neutral SMPL offsets
-    fk = positions(trunk_to_full_global(sixd_to_matrix(rot6d)))
+def fk_positions(rot6d):                       # the 24 joints, FK with the neutral SMPL offsets
+    return positions(trunk_to_full_global(sixd_to_matrix(rot6d)))
+
+
+def loss_fk(rot6d, tgt, fk=None):              # eq. 11
+    fk = fk_positions(rot6d) if fk is None else fk
     return sq_l2(fk, tgt["fk"], (-2, -1))
+
+
+def second_difference(x):                      # along time (dim 1): x[t+1] - 2 x[t] + x[t-1]
+    return x[:, 2:] - 2.0 * x[:, 1:-1] + x[:, :-2]
+
+
+def loss_smooth(fk, tgt):
+    """Not in the paper: the FK joints' frame-to-frame acceleration against the ground truth's.
+    Sensor noise shows up as high-frequency shake that L_pos, an average over frames, barely sees;
+    this term scores exactly that (squared L2 of the second differences, in m per frame^2)."""
+    return sq_l2(second_difference(fk), second_difference(tgt["fk"]), (-2, -1))
 
 
 def loss_adv(d_fake):                          # eq. 12

@@ -20,7 +20,11 @@ best.pt and the logs from the copy when the output folder lacks them. --resume i
 train.init_prune_from (a checkpoint of a wider GRU cascade): a fresh run starts from that model's most
 used units (models/prune.py) instead of random weights; pretrain_steps 0 then fine-tunes jointly.
 train.init_from (a checkpoint of the same architecture, e.g. the shipped model recovered from its .onnx by
-models/recover.py): a fresh run starts from its weights (and its discriminator, if it has one).
+models/recover.py): a fresh run starts from its weights (and its discriminator, if it has one);
+train.warmup_steps ramps the learning rate up linearly over the first steps (Adam's first steps move
+every weight by about lr, which knocks a trained model off its minimum).
+train.smooth_weight (default 0) adds losses.loss_smooth, the FK joints' frame-to-frame acceleration
+against the truth's (not in the paper: aimed at the jitter that sensor noise causes).
 "augment" (models/augment.py): realism, time warp and body size drawn per training window.
 With a wall-clock budget (train.budget_s or --budget-min) the run stops when the budget is spent and
 the schedule follows time instead of steps: pretrain gets the share pretrain_steps / (pretrain_steps +
@@ -48,7 +52,7 @@ from .fk_torch import positions, sixd_to_matrix, trunk_to_full_global
 from .regressor import build_model
 
 TRAIN_COLS = ["step", "phase", "elapsed_s", "lr", "loss_l", "loss_a", "loss_rot", "loss_pos",
-              "loss_adv", "loss_d", "frames_per_s"]
+              "loss_adv", "loss_d", "frames_per_s", "loss_smooth"]
 VAL_COLS = ["step", "phase", "elapsed_s", "val_l", "val_a", "val_rot", "val_pos", "val_ang_deg",
             "val_pos_cm"]
 
@@ -158,8 +162,12 @@ def joint_step(model, disc, batch, tgt, tc):
         out["loss_l"] = L.loss_leaf(pred["leaf"], tgt)
         out["loss_a"] = L.loss_pos_all(pred["pos"], tgt)
     out["loss_rot"] = L.loss_rot(pred["rot6d"], tgt)
+    smooth = float(tc.get("smooth_weight", 0.0))
+    fk = L.fk_positions(pred["rot6d"]) if tc["use_pos_loss"] or smooth else None
     if tc["use_pos_loss"]:
-        out["loss_pos"] = L.loss_fk(pred["rot6d"], tgt)
+        out["loss_pos"] = L.loss_fk(pred["rot6d"], tgt, fk)
+    if smooth:
+        out["loss_smooth"] = L.loss_smooth(fk, tgt)
     rot = sixd_to_matrix(pred["rot6d"])
     if disc is not None:
         out["loss_adv"] = L.loss_adv(disc(rot))
@@ -167,7 +175,8 @@ def joint_step(model, disc, batch, tgt, tc):
 
 
 def weighted_total(parts, tc):
-    return sum(v * (tc["adv_weight"] if k == "loss_adv" else 1.0) for k, v in parts.items())
+    weights = {"loss_adv": tc["adv_weight"], "loss_smooth": tc.get("smooth_weight", 0.0)}
+    return sum(v * weights.get(k, 1.0) for k, v in parts.items())
 
 
 def train_step(model, disc, opt_g, opt_d, batch, step, n_pre, tc):
@@ -438,6 +447,9 @@ def _train(argv=None):
             gate = step + 1 if pre_end is None else pre_end
         base = tc["lr"] if phase == "pretrain" else tc.get("lr_joint", tc["lr"])
         lr = cosine(base, progress, tc["lr_min_ratio"])
+        warm = int(tc.get("warmup_steps", 0))       # a fine-tune's fresh Adam: ramp up, don't jolt the weights
+        if warm and step < warm:
+            lr *= (step + 1) / warm
         for g in opt_g.param_groups:
             g["lr"] = lr
         batch = to_device(sampler.next(), dev)

@@ -121,3 +121,41 @@ def test_ablation_switches_change_the_network():
     uni = build_model(apply_overrides(cfg, ["model.uni_adjacency=true"])["model"])
     assert uni.r_p.sgc[0].num_kernels == 1 and build_model(cfg["model"]).r_p.sgc[0].num_kernels == 3
     assert apply_overrides(cfg, ["train.use_adv=false"])["train"]["use_adv"] is False
+
+
+def test_smoothness_loss_scores_shake_not_offsets():
+    """loss_smooth is zero for the truth, for the truth shifted by a constant, and grows with shake."""
+    torch.manual_seed(0)
+    truth = torch.cumsum(0.01 * torch.randn(2, 40, 24, 3), dim=1)      # smooth-ish joint paths
+    tgt = {"fk": truth}
+    assert float(L.loss_smooth(truth, tgt)) == 0.0
+    assert float(L.loss_smooth(truth + 0.05, tgt)) < 1e-12            # an offset has no acceleration
+    small = float(L.loss_smooth(truth + 0.002 * torch.randn_like(truth), tgt))
+    large = float(L.loss_smooth(truth + 0.01 * torch.randn_like(truth), tgt))
+    assert 0.0 < small < large
+
+
+def test_smooth_weight_adds_the_term_and_changes_the_step():
+    cfg, tc, sampler, model, disc, opt_g, opt_d = _setup()
+    batch = sampler.next()
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+    plain = train_step(model, None, opt_g, None, batch, 0, 0, {**tc, "use_adv": False})
+    after_plain = {k: v.clone() for k, v in model.state_dict().items()}
+    assert "loss_smooth" not in plain
+    model.load_state_dict(state)
+    opt_g = torch.optim.Adam(model.parameters(), lr=3e-3)
+    smooth = train_step(model, None, opt_g, None, batch, 0, 0, {**tc, "use_adv": False, "smooth_weight": 50.0})
+    assert float(smooth["loss_smooth"]) > 0.0
+    assert torch.allclose(smooth["loss_pos"], plain["loss_pos"])       # same forward pass, one more term
+    assert any(not torch.equal(after_plain[k], v) for k, v in model.state_dict().items())
+
+
+def test_warmup_ramps_the_learning_rate_from_the_first_step(tmp_path):
+    out = tmp_path / "warm"
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(out), "--steps", "4",
+                 "--set", "train.warmup_steps=4", "--set", "train.log_every=1"]) == 0
+    rows = (out / "train.csv").read_text().splitlines()[1:]
+    lrs = [float(r.split(",")[3]) for r in rows]
+    base = load_config(TINY)["train"]["lr"]
+    assert len(lrs) == 4 and lrs[0] < lrs[1] < lrs[2] <= base * 1.0001
+    assert abs(lrs[0] - base / 4) / lrs[0] < 0.01       # step 1 of 4: a quarter of the (not yet decayed) rate
