@@ -7,7 +7,8 @@ For a checkpoint with a discriminator (a joint-phase run) and a few training win
 - the norm of each loss term's gradient on the regressor's weights, the adversarial one times the run's
   adv_weight, and its share of the total;
 - dL_adv/dz, the gradient of the generator's LSGAN term with respect to D's last pre-sigmoid value z,
-  against what it would be with raw (unsquashed) scores, 2 (z - 1): how much the sigmoid shrinks it.
+  against what it would be with raw (unsquashed) scores, 2 (z - 1): how much the sigmoid shrinks it;
+  and the gradient share LSGAN on the raw score would have at the same weight (not in the total).
 Prints JSON. Nothing is trained.
 """
 import argparse
@@ -66,21 +67,25 @@ def probe(st, clips, batches, seed=0):
         norms = {k: grad_norm(v, params) for k, v in terms.items()}
         total = sum(v for k, v in terms.items())
         norms["total"] = grad_norm(total, params)
+        # the same weight on LSGAN with raw scores (what the term would push with, not part of the total)
+        norms["loss_adv_raw_weighted"] = grad_norm(tc["adv_weight"] * ((z_fake - 1.0) ** 2).mean(), params)
         sig = s_fake.detach()
         d_sig = (2 * (sig - 1) * sig * (1 - sig)).abs().mean()      # d(s-1)^2/dz through the sigmoid
         d_raw = (2 * (z_fake.detach() - 1)).abs().mean()            # LSGAN on the raw score z
         rows.append({"grad_norm": norms,
                      "adv_share": norms["loss_adv_weighted"] / max(norms["total"], 1e-30),
+                     "adv_raw_share": norms["loss_adv_raw_weighted"] / max(norms["total"], 1e-30),
                      "score_real_mean": float(s_real.mean()), "score_fake_mean": float(s_fake.detach().mean()),
                      "saturated_share": float(((torch.cat([s_real, sig]) < 0.02) |
                                                (torch.cat([s_real, sig]) > 0.98)).float().mean()),
                      "dadv_dz_sigmoid": float(d_sig), "dadv_dz_raw": float(d_raw),
-                     "losses": {k: float(v) for k, v in terms.items()}})
+                     "losses": {k: float(v.detach()) for k, v in terms.items()}})
 
     def mean(f):
         return sum(f(r) for r in rows) / len(rows)
     return {"step": st.get("step"), "adv_weight": tc["adv_weight"], "batches": len(rows),
             "adv_share_of_gradient": mean(lambda r: r["adv_share"]),
+            "adv_raw_share_of_gradient": mean(lambda r: r["adv_raw_share"]),
             "grad_norm": {k: mean(lambda r, k=k: r["grad_norm"][k]) for k in rows[0]["grad_norm"]},
             "score_real_mean": mean(lambda r: r["score_real_mean"]),
             "score_fake_mean": mean(lambda r: r["score_fake_mean"]),
