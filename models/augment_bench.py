@@ -62,6 +62,11 @@ def bench(cfg, clips, steps, batches, log=print):
         res[f"train_{name}_data_share"] = round(data[name] / spent[name], 3)
     res["train_ratio"] = round(res["train_augmented_frames_per_s"] / res["train_plain_frames_per_s"], 3)
     res["sampler_ratio"] = round(res["sampler_augmented_frames_per_s"] / res["sampler_plain_frames_per_s"], 3)
+    return report(res, log)
+
+
+def report(res, log=print):
+    """Adds the load average (figures on a shared machine vary with it), logs res as JSON, returns it."""
     try:
         res["load_average"] = [round(x, 2) for x in os.getloadavg()]
     except OSError:

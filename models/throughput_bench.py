@@ -11,13 +11,12 @@ is dominated by per-operation overhead, not arithmetic: frames/s grows almost li
 Prints JSON: frames/s per batch size and the ratio to the first size.
 """
 import argparse
-import json
-import os
 import sys
 import time
 
 import torch
 
+from .augment_bench import report
 from .data import WindowSampler, prepare, read_cache, synthetic_clips
 from .discriminator import Discriminator
 from .regressor import build_model
@@ -48,12 +47,7 @@ def bench(cfg, clips, batches, steps, log=print):
     res = {"window": window, "hidden": cfg["model"].get("hidden"), "threads": torch.get_num_threads(),
            "steps": steps, "frames_per_s": {str(b): round(v) for b, v in fps.items()},
            "ratio_to_batch_" + str(first): {str(b): round(v / fps[first], 2) for b, v in fps.items()}}
-    try:
-        res["load_average"] = [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        pass
-    log(json.dumps(res, indent=1))
-    return res
+    return report(res, log)
 
 
 def main(argv=None):
