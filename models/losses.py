@@ -42,12 +42,12 @@ def loss_rot(rot6d, tgt):                      # eq. 10
     return sq_l2(rot6d, tgt["rot6d"], (-2, -1))
 
 
-def fk_positions(rot6d):                       # the 24 joints, FK with the neutral SMPL offsets
-    return positions(trunk_to_full_global(sixd_to_matrix(rot6d)))
+def fk_positions(rot):                         # the 24 joints of (B,T,15,3,3) rotations, neutral SMPL offsets
+    return positions(trunk_to_full_global(rot))
 
 
-def loss_fk(rot6d, tgt, fk=None):              # eq. 11
-    fk = fk_positions(rot6d) if fk is None else fk
+def loss_fk(rot6d, tgt, fk=None):              # eq. 11; fk: fk_positions of rot6d's matrices, if at hand
+    fk = fk_positions(sixd_to_matrix(rot6d)) if fk is None else fk
     return sq_l2(fk, tgt["fk"], (-2, -1))
 
 

@@ -68,7 +68,7 @@ def load_config(path):
 
 TRAIN_DEFAULTS = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv": True,
                   "use_pos_loss": True, "adv_weight": 0.01, "grad_clip": 1.0, "lr_min_ratio": 0.05,
-                  "log_every": 20, "val_every": 200, "ckpt_every": 100}
+                  "log_every": 20, "val_every": 200, "ckpt_every": 100, "smooth_weight": 0.0, "warmup_steps": 0}
 
 
 def apply_overrides(cfg, items):
@@ -162,20 +162,19 @@ def joint_step(model, disc, batch, tgt, tc):
         out["loss_l"] = L.loss_leaf(pred["leaf"], tgt)
         out["loss_a"] = L.loss_pos_all(pred["pos"], tgt)
     out["loss_rot"] = L.loss_rot(pred["rot6d"], tgt)
-    smooth = float(tc.get("smooth_weight", 0.0))
-    fk = L.fk_positions(pred["rot6d"]) if tc["use_pos_loss"] or smooth else None
+    rot = sixd_to_matrix(pred["rot6d"])           # once, for L_pos, the smoothness term and D
+    fk = L.fk_positions(rot) if tc["use_pos_loss"] or tc["smooth_weight"] else None
     if tc["use_pos_loss"]:
         out["loss_pos"] = L.loss_fk(pred["rot6d"], tgt, fk)
-    if smooth:
+    if tc["smooth_weight"]:
         out["loss_smooth"] = L.loss_smooth(fk, tgt)
-    rot = sixd_to_matrix(pred["rot6d"])
     if disc is not None:
         out["loss_adv"] = L.loss_adv(disc(rot))
     return out, rot
 
 
 def weighted_total(parts, tc):
-    weights = {"loss_adv": tc["adv_weight"], "loss_smooth": tc.get("smooth_weight", 0.0)}
+    weights = {"loss_adv": tc["adv_weight"], "loss_smooth": tc["smooth_weight"]}
     return sum(v * weights.get(k, 1.0) for k, v in parts.items())
 
 
@@ -447,9 +446,8 @@ def _train(argv=None):
             gate = step + 1 if pre_end is None else pre_end
         base = tc["lr"] if phase == "pretrain" else tc.get("lr_joint", tc["lr"])
         lr = cosine(base, progress, tc["lr_min_ratio"])
-        warm = int(tc.get("warmup_steps", 0))       # a fine-tune's fresh Adam: ramp up, don't jolt the weights
-        if warm and step < warm:
-            lr *= (step + 1) / warm
+        if step < tc["warmup_steps"]:               # a fine-tune's fresh Adam: ramp up, don't jolt the weights
+            lr *= (step + 1) / tc["warmup_steps"]
         for g in opt_g.param_groups:
             g["lr"] = lr
         batch = to_device(sampler.next(), dev)
