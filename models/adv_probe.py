@@ -30,14 +30,6 @@ def grad_norm(loss, params):
     return float(torch.sqrt(sum((g ** 2).sum() for g in grads if g is not None)))
 
 
-def disc_logit(disc, rot):
-    """D's score before the sigmoid (the same forward as Discriminator.forward)."""
-    b, t = rot.shape[:2]
-    h, _ = disc.gru(rot.reshape(b, t, -1))
-    w = torch.softmax(disc.att(h), dim=1)
-    return disc.out((w * h).sum(dim=1)).squeeze(-1)
-
-
 def probe(st, clips, batches, seed=0):
     cfg = st["cfg"]
     tc = train_settings(cfg)
@@ -59,9 +51,9 @@ def probe(st, clips, batches, seed=0):
         if "leaf" in pred:
             terms["loss_l"] = L.loss_leaf(pred["leaf"], tgt)
             terms["loss_a"] = L.loss_pos_all(pred["pos"], tgt)
-        z_fake = disc_logit(disc, sixd_to_matrix(pred["rot6d"]))
+        z_fake = disc.logit(sixd_to_matrix(pred["rot6d"]))
         with torch.no_grad():
-            z_real = disc_logit(disc, tgt["rot"])
+            z_real = disc.logit(tgt["rot"])
         s_fake, s_real = torch.sigmoid(z_fake), torch.sigmoid(z_real)
         terms["loss_adv_weighted"] = tc["adv_weight"] * ((s_fake - 1.0) ** 2).mean()
         norms = {k: grad_norm(v, params) for k, v in terms.items()}

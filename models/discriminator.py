@@ -15,8 +15,12 @@ class Discriminator(nn.Module):
         self.att = nn.Sequential(nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1))
         self.out = nn.Linear(hidden, 1)
 
-    def forward(self, rot):
+    def logit(self, rot):
+        """(B,) the score before the sigmoid."""
         b, t = rot.shape[:2]
         h, _ = self.gru(rot.reshape(b, t, -1))
         w = torch.softmax(self.att(h), dim=1)          # (B, T, 1) attention over time
-        return torch.sigmoid(self.out((w * h).sum(dim=1))).squeeze(-1)
+        return self.out((w * h).sum(dim=1)).squeeze(-1)
+
+    def forward(self, rot):
+        return torch.sigmoid(self.logit(rot))
