@@ -1,13 +1,18 @@
 """Pose models side by side on the release grid: split x sensor noise x mode, one evaluate run a cell.
 
     python -m gaip_mocap.devtools.model_report --model 1.1.0=models/gaip.onnx --model cand=/tmp/c/gaip.onnx
-           [--cache cache/corpus] [--splits val crosslab] [--noise none light field] [--modes offline online]
+           [--cache cache/corpus] [--splits val crosslab_select crosslab_report] [--noise none light field]
+           [--modes offline online]
            [--jobs 2] [--out runs/model_report] [--json OUT] [--markdown]
 
 Each cell is `python -m gaip_blender evaluate --model M --source <the split's clips> --noise N --mode X
 --json <out>/<label>/<split>_<noise>_<mode>.json`, as a user would run it (`field` calibrates). The
 split's clips are the source files the corpus cache lists for it (val: the validation subjects; crosslab:
-HDM05), read raw. A cell whose JSON is newer than its model is reused, so an interrupted report resumes.
+HDM05), read raw. A split may also be a group of mocap_data.corpus.SPLIT_GROUPS ("crosslab_select": the
+HDM05 actor designs are selected on; "crosslab_report": the others) or a subject id ("hdm05:bk"): its
+cell is the whole split's, and its figures are the mean over that group's sequences (each file's sensor
+seed depends on the file alone, so they equal a run on the group's files). A cell whose JSON is newer
+than its model is reused, so an interrupted report resumes.
 Prints one table: a row per cell, a column per model, "SIP / angle / position / jitter".
 """
 import argparse
@@ -19,18 +24,36 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, in_selection
+from gaip_mocap.mocap_data.metrics import aggregate
 
 KEYS = ("sip_deg", "ang_deg", "pos_cm", "jitter")
 
 
+def _manifest(cache):
+    return json.loads((Path(cache) / "manifest.json").read_text())
+
+
 def split_sources(cache, split):
-    """The raw source files of a split, from the cache's manifest (mirrored copies left out)."""
-    manifest = json.loads((Path(cache) / "manifest.json").read_text())
+    """The raw source files of a split, a subject or a group, from the cache's manifest (mirrored
+    copies left out)."""
+    manifest = _manifest(cache)
     root = Path(manifest["root"])
-    files = sorted({c["file"] for c in manifest["clips"] if c.get("split") == split and not c.get("mirrored")})
+    files = sorted({c["file"] for c in manifest["clips"] if in_selection(c, split) and not c.get("mirrored")})
     if not files:
         raise InputError(f"the cache lists no clips of split {split!r}", path=Path(cache) / "manifest.json")
     return [root / f for f in files]
+
+
+def cell_split(cache, name):
+    """The split whose evaluate run holds `name`'s sequences: itself, a group's split, a subject's split."""
+    if name in SPLIT_GROUPS:
+        return SPLIT_GROUPS[name][0]
+    splits = {c["split"] for c in _manifest(cache)["clips"] if in_selection(c, name)}
+    if len(splits) != 1:
+        raise InputError(f"{name!r} names clips of {len(splits)} splits, expected one",
+                         path=Path(cache) / "manifest.json")
+    return splits.pop()
 
 
 def cell_path(out, label, split, noise, mode):
@@ -49,16 +72,27 @@ def run_cell(model, sources, noise, mode, path):
     return path
 
 
-def figures(path):
-    m = json.loads(Path(path).read_text())["metrics"]
+def figures(path, sources=None):
+    """Mean figures of a cell; with `sources` (paths), of those sequences only."""
+    result = json.loads(Path(path).read_text())
+    if sources is None:
+        m = result["metrics"]
+    else:
+        wanted = {str(p) for p in sources}
+        per_seq = [s for s in result["per_sequence"] if s["source"] in wanted]
+        if len(per_seq) != len(wanted):
+            raise InputError(f"the cell holds {len(per_seq)} of the group's {len(wanted)} sequences", path=path)
+        m = aggregate(per_seq)
     return {k: (m[k]["mean"] if m.get(k) else None) for k in KEYS}
 
 
-def table(models, cells, out):
+def table(models, cells, out, groups):
+    """groups: split name -> (cell split, source paths or None for the whole cell)."""
     head = "| split | noise | mode | " + " | ".join(models) + " |"
     lines = [head, "|" + "---|" * (3 + len(models))]
     for split, noise, mode in cells:
-        vals = [figures(cell_path(out, label, split, noise, mode)) for label in models]
+        base, sources = groups[split]
+        vals = [figures(cell_path(out, label, base, noise, mode), sources) for label in models]
         row = []
         for v in vals:
             row.append(" / ".join("n/a" if v[k] is None else f"{v[k]:.2f}" for k in KEYS))
@@ -70,7 +104,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m gaip_mocap.devtools.model_report", description=__doc__.split("\n")[0])
     ap.add_argument("--model", action="append", required=True, metavar="LABEL=ONNX")
     ap.add_argument("--cache", default="cache/corpus")
-    ap.add_argument("--splits", nargs="+", default=["val", "crosslab"])
+    ap.add_argument("--splits", nargs="+", default=["val", "crosslab_select", "crosslab_report"])
     ap.add_argument("--noise", nargs="+", default=["none", "light", "field"])
     ap.add_argument("--modes", nargs="+", default=["offline", "online"])
     ap.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)))
@@ -84,15 +118,21 @@ def main(argv=None):
             raise SystemExit(f"--model {item!r}: expected LABEL=PATH to an existing .onnx")
         models[label] = Path(path)
     cells = [(s, n, m) for s in args.splits for n in args.noise for m in args.modes]
-    sources = {s: split_sources(args.cache, s) for s in args.splits}
-    jobs = [(models[label], sources[s], n, m, cell_path(args.out, label, s, n, m))
-            for label in models for s, n, m in cells]
+    groups = {}
+    for s in args.splits:
+        base = cell_split(args.cache, s)
+        groups[s] = (base, None if base == s else split_sources(args.cache, s))
+    bases = sorted({b for b, _ in groups.values()})
+    sources = {b: split_sources(args.cache, b) for b in bases}
+    jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m))
+            for label in models for b in bases for n in args.noise for m in args.modes]
     with ThreadPoolExecutor(args.jobs) as pool:
         for path in pool.map(lambda j: run_cell(*j), jobs):
             print(f"[model_report] {path}", flush=True)
-    print(table(list(models), cells, args.out))
+    print(table(list(models), cells, args.out, groups))
     if args.json:
-        args.json.write_text(json.dumps({label: {f"{s}_{n}_{m}": figures(cell_path(args.out, label, s, n, m))
+        args.json.write_text(json.dumps({label: {f"{s}_{n}_{m}": figures(cell_path(args.out, label, groups[s][0], n, m),
+                                                                         groups[s][1])
                                                  for s, n, m in cells} for label in models}, indent=1))
     return 0
 

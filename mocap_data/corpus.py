@@ -13,6 +13,11 @@ everything else -> "train". VAL_SUBJECTS was chosen among subjects that cannot h
 unlabelled cmu-expmap clips (which hold trials of CMU subjects 2, 3, 5, 6 and 7, found by matching
 frame counts against cmu-trials.csv): subject 1 (playground) and subject 94 (Indian dance),
 about 8 % of the CMU minutes.
+
+HDM05 is cut once more, by actor, for choosing a design honestly: design choices (augmentation, losses,
+schedule, checkpoint) may look at the actor in SELECT_SUBJECTS ("crosslab_select"); the other actors
+("crosslab_report") only report. Wherever a split name is taken (load_clips, a config's train_split), a
+subject id such as "hdm05:bk" selects that subject's clips, and these two names select the halves.
 """
 import hashlib
 import json
@@ -33,6 +38,8 @@ from gaip_mocap.gaip_blender.skeleton import IMU_MIRROR_PERM, MIRROR_PERM, REST_
 
 VERSION = 1
 VAL_SUBJECTS = ("cmu:1", "cmu:94")
+SELECT_SUBJECTS = ("hdm05:bd",)   # the HDM05 actor design choices may be selected on
+SPLIT_GROUPS = {"crosslab_select": ("crosslab", True), "crosslab_report": ("crosslab", False)}
 ARRAYS = ("ori", "acc", "pose", "trans", "joints")
 CMU_LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu, NSF EIA-0196217): free for "
                "research and commercial use, not for resale")
@@ -80,6 +87,14 @@ def describe(rel, motion=None):
         licence = (CMU_LICENCE if source.startswith("cmu") else HDM05_LICENCE if source == "hdm05"
                    else REACTIDLE_LICENCE if source == "reactidle" else "unknown")
     return source or "user", subject, licence
+
+
+def in_selection(entry, name):
+    """Whether a manifest entry belongs to `name`: a split, a subject id or a SPLIT_GROUPS name."""
+    if name in SPLIT_GROUPS:
+        split, selected = SPLIT_GROUPS[name]
+        return entry.get("split") == split and (entry.get("subject") in SELECT_SUBJECTS) == selected
+    return entry.get("split") == name or entry.get("subject") == name
 
 
 def split_of(source, subject):
@@ -204,14 +219,15 @@ def load_clip(cache, entry):
 
 
 def load_clips(cache, split=None, mirror=False):
-    """Clips of a split ("train"/"val"/"crosslab", a list of them, or None for all) as dicts.
+    """Clips of a split ("train"/"val"/"crosslab", a subject id, a SPLIT_GROUPS name, a list of
+    these, or None for all) as dicts.
 
     mirror=True adds the mirror image of every clip (doubling the data); clips stored mirrored by
     `corpus build --mirror` are used instead of mirroring again.
     """
     manifest = read_manifest(cache)
     wanted = None if split is None else ({split} if isinstance(split, str) else set(split))
-    entries = [e for e in manifest["clips"] if wanted is None or e["split"] in wanted]
+    entries = [e for e in manifest["clips"] if wanted is None or any(in_selection(e, w) for w in wanted)]
     if not mirror:
         entries = [e for e in entries if not e.get("mirrored")]
     clips = [load_clip(cache, e) for e in entries]

@@ -201,6 +201,21 @@ def test_load_clips_splits_and_mirror(tree, tmp_path):
         load_clips(tmp_path / "nothing", "train")
 
 
+def test_load_clips_by_subject_and_selection_group(tree, tmp_path):
+    from gaip_mocap.mocap_data.corpus import SELECT_SUBJECTS
+    out = tmp_path / "cache"
+    build(tree, out)
+    crosslab = load_clips(out, "crosslab")
+    assert sorted(c["subject"] for c in crosslab) == ["hdm05:bd", "hdm05:dg"]
+    select, report = load_clips(out, "crosslab_select"), load_clips(out, "crosslab_report")
+    assert [c["subject"] for c in select] == ["hdm05:bd"] and SELECT_SUBJECTS == ("hdm05:bd",)
+    assert [c["subject"] for c in report] == ["hdm05:dg"]
+    # a subject id works beside split names, as a config's train_split gives it
+    mixed = load_clips(out, ["train", "hdm05:dg"])
+    assert len(mixed) == 5 and {c["split"] for c in mixed} == {"train", "crosslab"}
+    assert load_clips(out, "hdm05:nobody") == []
+
+
 def test_trim_edges_drops_tpose_start_and_end_jump():
     from gaip_mocap.mocap_data.corpus import trim_edges
     m = analytic_motion(200, 2)
