@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .data import read_manifest
 from .inference_graph import InferenceGraph
 from .onnx_run import ort_session, ort_speed, random_inputs  # noqa: F401 (part of this module's API)
 from .regressor import build_model
@@ -105,6 +106,30 @@ def parent_record(path):
     return rec
 
 
+def init_record(path):
+    """What a fine-tune started from (train.init_from): the checkpoint and, for a model recovered from a
+    shipped .onnx by models/recover.py, which one (version, sha256) and how to remake it."""
+    rec = {"checkpoint": str(path)}
+    if Path(path).is_file():
+        st = torch.load(path, map_location="cpu", weights_only=False)
+        src = st.get("recovered_from")
+        if src:
+            rec.update(recovered_from={k: src.get(k) for k in ("onnx", "version", "sha256")},
+                       command=f"python -m models.recover --onnx {src.get('onnx')} --out {path}")
+        rec.update(steps=st.get("step"), hidden=st["cfg"]["model"].get("hidden"))
+    return rec
+
+
+def trained_on(cfg, split, cache):
+    """Whether any clip of `split` was in the run's training data (train_split names splits, subjects
+    or groups: mocap_data.corpus.in_selection)."""
+    from gaip_mocap.mocap_data.corpus import in_selection
+    wanted = cfg["data"].get("train_split", "train")
+    wanted = [wanted] if isinstance(wanted, str) else list(wanted)
+    clips = [c for c in read_manifest(cache)["clips"] if c.get("split") == split]
+    return any(in_selection(c, w) for c in clips for w in wanted)
+
+
 def parity(graph, sess, ori, acc):
     with torch.no_grad():
         tp, tj = graph(torch.from_numpy(ori), torch.from_numpy(acc))
@@ -184,6 +209,8 @@ def main(argv=None):
     parent = cfg["train"].get("init_prune_from")
     if parent:                                     # a fine-tune of a narrowed model: how to remake its start
         extra["training"]["starts_from"] = parent_record(parent)
+    elif cfg["train"].get("init_from"):            # a fine-tune of a checkpoint (e.g. a recovered shipped model)
+        extra["training"]["starts_from"] = init_record(cfg["train"]["init_from"])
     if inference is not None:
         extra["inference"] = inference
     if args.card_only and card_path.is_file():      # keep the record of the command that wrote the .onnx
@@ -204,8 +231,9 @@ def main(argv=None):
         t0 = time.time()
         extra["metrics"] = evaluate(out, card_path, cache, split)
         extra["metrics"]["seconds"] = round(time.time() - t0, 1)
-        if "crosslab" in extra["training"]["data"]["splits"]:    # another lab (HDM05), never trained on
+        if "crosslab" in extra["training"]["data"]["splits"]:    # another lab (HDM05)
             extra["metrics_crosslab"] = evaluate(out, card_path, cache, "crosslab")
+            extra["metrics_crosslab"]["trained_on"] = trained_on(cfg, "crosslab", cache)
         extra["speed"] = {**ort_speed(out), "threads": 1, "onnxruntime": __import__("onnxruntime").__version__,
                           "load_average_1min": round(__import__("os").getloadavg()[0], 2),
                           "note": "online = one 26-frame window, batch 1; offline = one 3600-frame sequence; "

@@ -123,3 +123,27 @@ def test_chunk_sweep_recommends_a_geometry_within_its_limit(tiny_model, capsys):
     chunk, context, batch = (int(v) for v in rec[0].split()[2].split(","))
     row = next(r for r in rows if (int(r[0]), int(r[1]), int(r[2])) == (chunk, context, batch))
     assert float(row[4]) < 0.1                                # what it recommends is within the limit
+
+
+def test_card_records_a_recovered_start_and_whether_crosslab_was_trained_on(tmp_path):
+    import json
+
+    import torch
+    from gaip_mocap.models.export import init_record, trained_on
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    clips = [{"id": "a", "split": "train", "subject": "cmu:2"}, {"id": "b", "split": "crosslab", "subject": "hdm05:bd"},
+             {"id": "c", "split": "crosslab", "subject": "hdm05:bk"}]
+    (cache / "manifest.json").write_text(json.dumps({"version": 1, "clips": clips}))
+    cfg = lambda split: {"data": {"train_split": split}}  # noqa: E731
+    assert not trained_on(cfg("train"), "crosslab", cache)
+    assert trained_on(cfg(["train", "crosslab"]), "crosslab", cache)
+    assert trained_on(cfg(["train", "hdm05:bk"]), "crosslab", cache)          # one actor is enough
+    assert trained_on(cfg(["train", "crosslab_report"]), "train", cache)
+    ckpt = tmp_path / "start.pt"
+    torch.save({"cfg": {"model": {"hidden": 16}}, "step": 0,
+                "recovered_from": {"onnx": "models/gaip.onnx", "version": "9.9.9", "sha256": "ab" * 32}}, ckpt)
+    rec = init_record(ckpt)
+    assert rec["recovered_from"] == {"onnx": "models/gaip.onnx", "version": "9.9.9", "sha256": "ab" * 32}
+    assert rec["command"] == f"python -m models.recover --onnx models/gaip.onnx --out {ckpt}" and rec["hidden"] == 16
+    assert init_record(tmp_path / "missing.pt") == {"checkpoint": str(tmp_path / "missing.pt")}
