@@ -39,6 +39,7 @@ from gaip_mocap.gaip_blender.skeleton import IMU_MIRROR_PERM, MIRROR_PERM, REST_
 VERSION = 1
 VAL_SUBJECTS = ("cmu:1", "cmu:94")
 SELECT_SUBJECTS = ("hdm05:bd",)   # the HDM05 actor design choices may be selected on
+SPLITS = ("train", "val", "crosslab")
 SPLIT_GROUPS = {"crosslab_select": ("crosslab", True), "crosslab_report": ("crosslab", False)}
 ARRAYS = ("ori", "acc", "pose", "trans", "joints")
 CMU_LICENCE = ("CMU Graphics Lab Motion Capture Database (mocap.cs.cmu.edu, NSF EIA-0196217): free for "
@@ -94,7 +95,9 @@ def in_selection(entry, name):
     if name in SPLIT_GROUPS:
         split, selected = SPLIT_GROUPS[name]
         return entry.get("split") == split and (entry.get("subject") in SELECT_SUBJECTS) == selected
-    return entry.get("split") == name or entry.get("subject") == name
+    if name in SPLITS:   # a split name never matches a subject of that name (a user folder called "val")
+        return entry.get("split") == name
+    return entry.get("subject") == name
 
 
 def split_of(source, subject):

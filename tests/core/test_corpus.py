@@ -214,6 +214,9 @@ def test_load_clips_by_subject_and_selection_group(tree, tmp_path):
     mixed = load_clips(out, ["train", "hdm05:dg"])
     assert len(mixed) == 5 and {c["split"] for c in mixed} == {"train", "crosslab"}
     assert load_clips(out, "hdm05:nobody") == []
+    from gaip_mocap.mocap_data.corpus import in_selection
+    assert not in_selection({"split": "train", "subject": "val"}, "val")   # a split name is only a split
+    assert in_selection({"split": "train", "subject": "cmu:2"}, "cmu:2")
 
 
 def test_trim_edges_drops_tpose_start_and_end_jump():
