@@ -24,22 +24,18 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
-from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, in_selection
+from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, read_manifest, selected
 from gaip_mocap.mocap_data.metrics import aggregate
 
 KEYS = ("sip_deg", "ang_deg", "pos_cm", "jitter")
 
 
-def _manifest(cache):
-    return json.loads((Path(cache) / "manifest.json").read_text())
-
-
 def split_sources(cache, split):
     """The raw source files of a split, a subject or a group, from the cache's manifest (mirrored
     copies left out)."""
-    manifest = _manifest(cache)
+    manifest = read_manifest(cache)
     root = Path(manifest["root"])
-    files = sorted({c["file"] for c in manifest["clips"] if in_selection(c, split) and not c.get("mirrored")})
+    files = sorted({c["file"] for c in selected(manifest["clips"], split) if not c.get("mirrored")})
     if not files:
         raise InputError(f"the cache lists no clips of split {split!r}", path=Path(cache) / "manifest.json")
     return [root / f for f in files]
@@ -49,7 +45,7 @@ def cell_split(cache, name):
     """The split whose evaluate run holds `name`'s sequences: itself, a group's split, a subject's split."""
     if name in SPLIT_GROUPS:
         return SPLIT_GROUPS[name][0]
-    splits = {c["split"] for c in _manifest(cache)["clips"] if in_selection(c, name)}
+    splits = {c["split"] for c in selected(read_manifest(cache)["clips"], name)}
     if len(splits) != 1:
         raise InputError(f"{name!r} names clips of {len(splits)} splits, expected one",
                          path=Path(cache) / "manifest.json")

@@ -100,6 +100,14 @@ def in_selection(entry, name):
     return entry.get("subject") == name
 
 
+def selected(entries, split):
+    """The manifest entries of `split`: a name in_selection takes, a list of them, or None for all."""
+    if split is None:
+        return list(entries)
+    wanted = [split] if isinstance(split, str) else list(split)
+    return [e for e in entries if any(in_selection(e, w) for w in wanted)]
+
+
 def split_of(source, subject):
     if source == "hdm05":
         return "crosslab"
@@ -228,9 +236,7 @@ def load_clips(cache, split=None, mirror=False):
     mirror=True adds the mirror image of every clip (doubling the data); clips stored mirrored by
     `corpus build --mirror` are used instead of mirroring again.
     """
-    manifest = read_manifest(cache)
-    wanted = None if split is None else ({split} if isinstance(split, str) else set(split))
-    entries = [e for e in manifest["clips"] if wanted is None or any(in_selection(e, w) for w in wanted)]
+    entries = selected(read_manifest(cache)["clips"], split)
     if not mirror:
         entries = [e for e in entries if not e.get("mirrored")]
     clips = [load_clip(cache, e) for e in entries]

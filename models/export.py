@@ -123,11 +123,9 @@ def init_record(path):
 def trained_on(cfg, split, cache):
     """Whether any clip of `split` was in the run's training data (train_split names splits, subjects
     or groups: mocap_data.corpus.in_selection)."""
-    from gaip_mocap.mocap_data.corpus import in_selection
-    wanted = cfg["data"].get("train_split", "train")
-    wanted = [wanted] if isinstance(wanted, str) else list(wanted)
-    clips = [c for c in read_manifest(cache)["clips"] if c.get("split") == split]
-    return any(in_selection(c, w) for c in clips for w in wanted)
+    from gaip_mocap.mocap_data.corpus import selected
+    trained = selected(read_manifest(cache)["clips"], cfg["data"].get("train_split", "train"))
+    return any(c.get("split") == split for c in trained)
 
 
 def parity(graph, sess, ori, acc):

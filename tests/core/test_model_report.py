@@ -17,7 +17,7 @@ def cache(tmp_path):
                  ("hdm05/1/HDM_dg_a.amc", "hdm05", "hdm05:dg", "crosslab")])]
     root = tmp_path / "mocap"
     (tmp_path / "cache").mkdir()
-    (tmp_path / "cache" / "manifest.json").write_text(json.dumps({"root": str(root), "clips": clips}))
+    (tmp_path / "cache" / "manifest.json").write_text(json.dumps({"version": 1, "root": str(root), "clips": clips}))
     return tmp_path / "cache", root
 
 
