@@ -25,6 +25,9 @@ train.warmup_steps ramps the learning rate up linearly over the first steps (Ada
 every weight by about lr, which knocks a trained model off its minimum).
 train.smooth_weight (default 0) adds losses.loss_smooth, the FK joints' frame-to-frame acceleration
 against the truth's (not in the paper: aimed at the jitter that sensor noise causes).
+train.ema_decay (default 0: off) keeps an exponential moving average of the weights
+(models/weight_average.py); it is validated beside the raw weights (val_ema.csv), saved in every
+checkpoint, and written as OUT/ema.pt, which models.export takes like best.pt.
 "augment" (models/augment.py): realism, time warp and body size drawn per training window.
 With a wall-clock budget (train.budget_s or --budget-min) the run stops when the budget is spent and
 the schedule follows time instead of steps: pretrain gets the share pretrain_steps / (pretrain_steps +
@@ -50,6 +53,7 @@ from .data import WindowSampler, prepare, read_cache, synthetic_clips, whole
 from .discriminator import Discriminator
 from .fk_torch import positions, sixd_to_matrix, trunk_to_full_global
 from .regressor import build_model
+from .weight_average import WeightAverage
 
 TRAIN_COLS = ["step", "phase", "elapsed_s", "lr", "loss_l", "loss_a", "loss_rot", "loss_pos",
               "loss_adv", "loss_d", "frames_per_s", "loss_smooth"]
@@ -68,7 +72,8 @@ def load_config(path):
 
 TRAIN_DEFAULTS = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv": True,
                   "use_pos_loss": True, "adv_weight": 0.01, "grad_clip": 1.0, "lr_min_ratio": 0.05,
-                  "log_every": 20, "val_every": 200, "ckpt_every": 100, "smooth_weight": 0.0, "warmup_steps": 0}
+                  "log_every": 20, "val_every": 200, "ckpt_every": 100, "smooth_weight": 0.0, "warmup_steps": 0,
+                  "ema_decay": 0.0}
 
 
 def apply_overrides(cfg, items):
@@ -287,6 +292,9 @@ def restore_run_folder(st, out_dir, cfg):
     if st.get("best_model") is not None and not (out_dir / "best.pt").exists():
         save_atomic({"cfg": st["cfg"], "step": st["best_step"], "model": st["best_model"], "best": st["best"],
                      "restored_from_copy": True}, out_dir / "best.pt")
+    if st.get("ema_model") is not None and not (out_dir / "ema.pt").exists():
+        save_atomic({**{k: v for k, v in st.items() if k != "logs"}, "model": st["ema_model"],
+                     "restored_from_copy": True}, out_dir / "ema.pt")
 
 
 def load_data(cfg, args):
@@ -402,7 +410,14 @@ def _train(argv=None):
             disc.load_state_dict(disc_state)
         print(f"[{cfg['name']}] starts from {tc['init_prune_from']} narrowed to hidden "
               f"{cfg['model']['hidden']} (models.prune)", flush=True)
+    ema = None
+    if float(tc["ema_decay"]) > 0:
+        if st is not None and st.get("ema_model") is None:
+            raise SystemExit(f"{st_path} holds no ema_model: it was written with ema_decay off")
+        ema = WeightAverage(model, float(tc["ema_decay"]), st.get("ema_model") if st is not None else None)
+        ema_model = build_model(cfg["model"]).to(dev)
     tlog = CsvLog(out_dir / "train.csv", TRAIN_COLS, step if step else None)
+    elog = CsvLog(out_dir / "val_ema.csv", VAL_COLS, step if step else None) if ema else None
     vlog = CsvLog(out_dir / "val.csv", VAL_COLS, step if step else None)
     run_info = {"command": "python -m models.train " + " ".join(argv if argv is not None else sys.argv[1:]),
                 "config_path": str(args.config), "config": cfg, "git_commit": git_commit(),
@@ -424,12 +439,15 @@ def _train(argv=None):
                  "opt_d": opt_d.state_dict() if opt_d else None, "sampler": sampler.state(),
                  "torch_rng": torch.get_rng_state(), "elapsed_s": elapsed,
                  "cuda_rng": torch.cuda.get_rng_state_all() if dev.type == "cuda" else None,
-                 "best": best, "pre_end": pre_end, "best_model": best_state, "best_step": best_step}
+                 "best": best, "pre_end": pre_end, "best_model": best_state, "best_step": best_step,
+                 "ema_model": ema.cpu_state() if ema else None}
         save_atomic(state, path)
+        if ema is not None and path == ckpt:     # the averaged weights, in a file models.export reads
+            save_atomic({**state, "model": state["ema_model"], "ema_decay": ema.decay}, out_dir / "ema.pt")
         if keep is not None and path == ckpt:    # the copy that outlives the run folder
             keep.parent.mkdir(parents=True, exist_ok=True)
             logs = {n: (out_dir / n).read_text() if (out_dir / n).exists() else None
-                    for n in ("train.csv", "val.csv")}
+                    for n in ("train.csv", "val.csv", "val_ema.csv")}
             save_atomic({**state, "logs": logs, "device": str(dev)}, keep)
 
     model.train()
@@ -453,6 +471,8 @@ def _train(argv=None):
         batch = to_device(sampler.next(), dev)
         parts = train_step(model, disc, opt_g, opt_d, batch, step, gate, tc)
         parts.pop("d_stepped")
+        if ema is not None:
+            ema.update(model)
         step += 1
         for k, v in parts.items():
             acc_sum[k] = acc_sum.get(k, 0.0) + float(v.detach())
@@ -484,6 +504,13 @@ def _train(argv=None):
                 best, best_step = v["val_pos_cm"], step
                 best_state = {k: t.detach().cpu().clone() for k, t in model.state_dict().items()}
                 checkpoint(out_dir / "best.pt")
+            if ema is not None:
+                ema_model.load_state_dict(ema.state)
+                e = validate(ema_model, vb)
+                elog.write({"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}",
+                            **{k: f"{x:.5g}" for k, x in e.items()}})
+                print(f"[{cfg['name']}] val step {step} (ema): ang {e['val_ang_deg']:.2f} deg, "
+                      f"pos {e['val_pos_cm']:.2f} cm, rot {e['val_rot']:.4g}", flush=True)
         if step % tc["ckpt_every"] == 0 or last or step == n_pre:
             checkpoint()
     checkpoint()

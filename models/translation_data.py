@@ -36,13 +36,14 @@ def prepare(clip, engine):
     return out
 
 
-def load_splits(cache, engine, mirror=True, synthetic=0, seed=0):
-    """(train, val, holdout) lists of prepared clips."""
+def load_splits(cache, engine, mirror=True, synthetic=0, seed=0, train_split="train"):
+    """(train, val, holdout) lists of prepared clips. train_split: a split, group or subject id, or a
+    list of them (as the pose model's data.train_split); its HOLDOUT_PREFIXES clips become holdout."""
     if synthetic:
         train = synthetic_clips(synthetic, 240, seed)
         val = synthetic_clips(max(1, synthetic // 2), 240, seed + 1000)
         return [prepare(c, engine) for c in train], [prepare(c, engine) for c in val], []
-    train_all = read_cache(cache, "train", mirror=mirror)
+    train_all = read_cache(cache, train_split, mirror=mirror)
     train = [prepare(c, engine) for c in train_all if not is_holdout(c)]
     holdout = [prepare(c, engine) for c in train_all if is_holdout(c) and not c.get("mirrored")]
     val = [prepare(c, engine) for c in read_cache(cache, "val", mirror=False)]

@@ -114,7 +114,7 @@ def main(argv=None):
     engine = Engine(pose_model, threads=int(cfg.get("threads", 2)))
     t_load = time.time()
     train, val, holdout = load_splits(args.cache or dc["cache"], engine, dc.get("mirror", True),
-                                      args.synthetic, cfg["seed"])
+                                      args.synthetic, cfg["seed"], dc.get("train_split", "train"))
     frames = sum(len(c["ori"]) for c in train)
     print(f"[{cfg['name']}] {len(train)} train clips ({frames / 3600:.1f} min), {len(val)} val, "
           f"{len(holdout)} held out; pose joints from {pose_model} in {time.time() - t_load:.0f} s", flush=True)

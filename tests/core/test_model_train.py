@@ -159,3 +159,44 @@ def test_warmup_ramps_the_learning_rate_from_the_first_step(tmp_path):
     base = load_config(TINY)["train"]["lr"]
     assert len(lrs) == 4 and lrs[0] < lrs[1] < lrs[2] <= base * 1.0001
     assert abs(lrs[0] - base / 4) / lrs[0] < 0.01       # step 1 of 4: a quarter of the (not yet decayed) rate
+
+
+def test_weight_average_follows_the_exponential_recursion():
+    from gaip_mocap.models.weight_average import WeightAverage
+    torch.manual_seed(0)
+    model = torch.nn.Linear(3, 2)
+    w0 = model.weight.detach().clone()
+    avg = WeightAverage(model, 0.9)
+    expected = w0.clone()
+    for _ in range(3):
+        with torch.no_grad():
+            model.weight.add_(torch.randn_like(model.weight))
+        avg.update(model)
+        expected = 0.9 * expected + 0.1 * model.weight.detach()
+    assert torch.allclose(avg.state["weight"], expected, atol=1e-6)
+    assert not torch.allclose(avg.state["weight"], model.weight.detach())
+    with pytest.raises(ValueError, match="ema_decay"):
+        WeightAverage(model, 1.0)
+
+
+def test_ema_run_writes_averaged_weights_that_resume_exactly(tmp_path):
+    ema = ["--set", "train.ema_decay=0.8"]
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(a), *ema]) == 0
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(b), "--steps", "9", *ema]) == 0
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(b), *ema]) == 0
+    ea = torch.load(a / "ema.pt", weights_only=False)
+    eb = torch.load(b / "ema.pt", weights_only=False)
+    last = torch.load(a / "last.pt", weights_only=False)
+    assert ea["step"] == eb["step"] == 14 and ea["ema_decay"] == 0.8
+    for k in ea["model"]:
+        assert torch.equal(ea["model"][k], eb["model"][k]), k
+    assert any(not torch.equal(ea["model"][k], last["model"][k]) for k in last["model"])
+    model = build_model(ea["cfg"]["model"])
+    model.load_state_dict(ea["model"])                 # what models.export loads
+    assert (a / "val_ema.csv").read_text().splitlines()[0].startswith("step,")
+    # a run resumed with the average switched on but saved without it says so
+    c = tmp_path / "c"
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(c), "--steps", "5"]) == 0
+    with pytest.raises(SystemExit, match="ema_model"):
+        main(["--config", TINY, "--synthetic", "3", "--out", str(c), *ema])
