@@ -72,3 +72,20 @@ def test_a_killed_run_resumes_to_the_same_weights_and_exports(tiny_model, tmp_pa
     assert card["kind"] == "translation" and card["training"]["steps"] == 8
     assert card["training"]["command"].startswith("python -m models.translation_train")
     assert max(card["export"]["parity_max_abs_diff"].values()) < 1e-4
+
+
+def test_train_split_takes_groups_and_lists_as_the_pose_model_does(tiny_model, tmp_path):  # noqa: F811
+    from gaip_mocap.models.translation_data import load_splits
+    from test_corpus import FILES, build
+    root = tmp_path / "mocap"
+    for i, rel in enumerate(FILES):
+        p = root / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(f"{i} {60 + 7 * i}")
+    build(root, tmp_path / "cache")
+    engine = Engine(tiny_model[0], translation=False)
+    plain, val, _ = load_splits(tmp_path / "cache", engine, mirror=False)
+    more, val2, _ = load_splits(tmp_path / "cache", engine, mirror=False, train_split=["train", "crosslab_select"])
+    assert {c["file"] for c in more} - {c["file"] for c in plain} == {"hdm05/1/HDM_bd_depositFloorR_001_120.amc"}
+    assert [c["file"] for c in val] == [c["file"] for c in val2]
+    assert all("hdm05" not in c["file"] for c in plain)
