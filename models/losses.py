@@ -55,11 +55,18 @@ def second_difference(x):                      # along time (dim 1): x[t+1] - 2 
     return x[:, 2:] - 2.0 * x[:, 1:-1] + x[:, :-2]
 
 
-def loss_smooth(fk, tgt):
+def loss_smooth(fk, tgt, spare=0.0):
     """Not in the paper: the FK joints' frame-to-frame acceleration against the ground truth's.
     Sensor noise shows up as high-frequency shake that L_pos, an average over frames, barely sees;
-    this term scores exactly that (squared L2 of the second differences, in m per frame^2)."""
-    return sq_l2(second_difference(fk), second_difference(tgt["fk"]), (-2, -1))
+    this term scores exactly that (squared L2 of the second differences, in m per frame^2).
+    spare > 0 (m per frame^2) weighs each joint's frame by 1 / (1 + (|truth's acceleration| / spare)^2),
+    so impulses the truth really has (a hop's take-off and landing) are not damped towards zero, while
+    shake where the truth is calm is still scored in full."""
+    d_pred, d_true = second_difference(fk), second_difference(tgt["fk"])
+    if not spare:
+        return sq_l2(d_pred, d_true, (-2, -1))
+    w = 1.0 / (1.0 + (d_true.norm(dim=-1) / spare) ** 2)
+    return (((d_pred - d_true) ** 2).sum(-1) * w).sum(-1).mean()
 
 
 def loss_adv(d_fake):                          # eq. 12

@@ -24,7 +24,8 @@ models/recover.py): a fresh run starts from its weights (and its discriminator, 
 train.warmup_steps ramps the learning rate up linearly over the first steps (Adam's first steps move
 every weight by about lr, which knocks a trained model off its minimum).
 train.smooth_weight (default 0) adds losses.loss_smooth, the FK joints' frame-to-frame acceleration
-against the truth's (not in the paper: aimed at the jitter that sensor noise causes).
+against the truth's (not in the paper: aimed at the jitter that sensor noise causes);
+train.smooth_spare (m per frame^2, default 0: off) lowers that term where the truth itself accelerates.
 train.ema_decay (default 0: off) keeps an exponential moving average of the weights
 (models/weight_average.py); it is validated beside the raw weights (val_ema.csv), saved in every
 checkpoint, and written as OUT/ema.pt, which models.export takes like best.pt.
@@ -72,7 +73,7 @@ def load_config(path):
 
 TRAIN_DEFAULTS = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv": True,
                   "use_pos_loss": True, "adv_weight": 0.01, "grad_clip": 1.0, "lr_min_ratio": 0.05,
-                  "log_every": 20, "val_every": 200, "ckpt_every": 100, "smooth_weight": 0.0, "warmup_steps": 0,
+                  "log_every": 20, "val_every": 200, "ckpt_every": 100, "smooth_weight": 0.0, "smooth_spare": 0.0, "warmup_steps": 0,
                   "ema_decay": 0.0}
 
 
@@ -172,7 +173,7 @@ def joint_step(model, disc, batch, tgt, tc):
     if tc["use_pos_loss"]:
         out["loss_pos"] = L.loss_fk(pred["rot6d"], tgt, fk)
     if tc["smooth_weight"]:
-        out["loss_smooth"] = L.loss_smooth(fk, tgt)
+        out["loss_smooth"] = L.loss_smooth(fk, tgt, tc["smooth_spare"])
     if disc is not None:
         out["loss_adv"] = L.loss_adv(disc(rot))
     return out, rot

@@ -135,6 +135,24 @@ def test_smoothness_loss_scores_shake_not_offsets():
     assert 0.0 < small < large
 
 
+def test_smooth_spare_lowers_the_term_only_where_the_truth_accelerates():
+    """The same shake costs less on a frame where the truth has an impulse (a landing) than on a calm
+    one; with spare 0 the two cost the same, and a large spare gives back the plain term."""
+    truth = torch.zeros(1, 30, 24, 3)
+    truth[:, 15:, 4, 1] = 0.02 * torch.arange(15.0)                  # knee starts moving at frame 15: an impulse
+    tgt = {"fk": truth}
+
+    def shaken(frame):
+        x = truth.clone()
+        x[:, frame, 4, 0] += 0.003
+        return x
+    calm, impulse = shaken(6), shaken(15)
+    assert abs(float(L.loss_smooth(calm, tgt)) - float(L.loss_smooth(impulse, tgt))) < 1e-12
+    assert float(L.loss_smooth(impulse, tgt, 0.005)) < 0.5 * float(L.loss_smooth(calm, tgt, 0.005))
+    assert abs(float(L.loss_smooth(calm, tgt, 0.005)) - float(L.loss_smooth(calm, tgt))) < 1e-12
+    assert abs(float(L.loss_smooth(impulse, tgt, 1e3)) / float(L.loss_smooth(impulse, tgt)) - 1) < 1e-6
+
+
 def test_smooth_weight_adds_the_term_and_changes_the_step():
     cfg, tc, sampler, model, disc, opt_g, opt_d = _setup()
     batch = sampler.next()
