@@ -121,11 +121,12 @@ def init_record(path):
 
 
 def trained_on(cfg, split, cache):
-    """Whether any clip of `split` was in the run's training data (train_split names splits, subjects
-    or groups: mocap_data.corpus.in_selection)."""
+    """Whether any clip of `split` (a split, subject id or selection group) was in the run's training
+    data (train_split names splits, subjects or groups: mocap_data.corpus.in_selection)."""
     from gaip_mocap.mocap_data.corpus import selected
-    trained = selected(read_manifest(cache)["clips"], cfg["data"].get("train_split", "train"))
-    return any(c.get("split") == split for c in trained)
+    clips = read_manifest(cache)["clips"]
+    trained = {c["id"] for c in selected(clips, cfg["data"].get("train_split", "train"))}
+    return any(c["id"] in trained for c in selected(clips, split))
 
 
 def parity(graph, sess, ori, acc):

@@ -10,7 +10,8 @@ nodes; --torch-graph exports TranslationGraph as it is) through torch.onnx.expor
 and T); parity with TranslationGraph is checked on random input at batch 2 and 1; the card (models/translation.json) holds the I/O spec (gaip_blender.translation.CONTRACT), the
 fusion thresholds, the training command/config/commit, the pose model the network was trained on,
 the parity torch vs onnxruntime, and, unless --no-metrics, the figures of models.translation_eval
-(validation, held-out and cross-lab clips, offline and online, per activity, beside the baselines).
+(validation, held-out and cross-lab clips, offline and online, per activity, beside the baselines;
+with metrics.trained_on per split, and the cross-lab actors it did not train on as crosslab_report).
 --no-link leaves the pose card alone; otherwise it gains "translation": {"onnx_file", "sha256"}.
 --foot-weight goes into the card's fusion block (choose it with python -m models.translation_fusion).
 """
@@ -27,7 +28,7 @@ import torch
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW
 
-from .export import OPSET
+from .export import OPSET, trained_on
 from .onnx_run import ort_session
 from .translation_graph import LeanTranslationGraph
 from .translation_net import TranslationGraph, TranslationNet
@@ -91,6 +92,13 @@ def link_pose_card(pose_card, onnx_path):
     return card["translation"]
 
 
+def metric_splits(cfg, cache):
+    """The card's splits: validation, held-out, cross-lab; when the run trained on part of the cross-lab
+    split (an HDM05 actor), also the part it did not train on (crosslab_report), the honest figure."""
+    from .translation_eval import SPLITS
+    return SPLITS + (("crosslab_report",) if trained_on(cfg, "crosslab", cache) else ())
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m models.translation_export", description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", required=True)
@@ -147,7 +155,9 @@ def main(argv=None):
         t0 = time.time()
         cache = args.cache or cfg["data"]["cache"]
         pose_onnx = Path(args.pose_card).with_suffix(".onnx")
-        extra["metrics"] = evaluate_cache(pose_onnx, out, cache)
+        splits = metric_splits(cfg, cache)
+        extra["metrics"] = evaluate_cache(pose_onnx, out, cache, splits=splits)
+        extra["metrics"]["trained_on"] = {sp: sp != "holdout" and trained_on(cfg, sp, cache) for sp in splits}
         extra["metrics"]["seconds"] = round(time.time() - t0, 1)
         write_card(out, card_path, version=args.version, name="translation", fps=60, **extra)
     print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB, sha256 {sha256_file(out)[:12]}...) and {card_path}")

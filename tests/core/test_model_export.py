@@ -140,6 +140,8 @@ def test_card_records_a_recovered_start_and_whether_crosslab_was_trained_on(tmp_
     assert trained_on(cfg(["train", "crosslab"]), "crosslab", cache)
     assert trained_on(cfg(["train", "hdm05:bk"]), "crosslab", cache)          # one actor is enough
     assert trained_on(cfg(["train", "crosslab_report"]), "train", cache)
+    assert trained_on(cfg(["train", "crosslab_select"]), "crosslab_select", cache)     # groups as splits
+    assert not trained_on(cfg(["train", "crosslab_select"]), "crosslab_report", cache)
     ckpt = tmp_path / "start.pt"
     torch.save({"cfg": {"model": {"hidden": 16}}, "step": 0,
                 "recovered_from": {"onnx": "models/gaip.onnx", "version": "9.9.9", "sha256": "ab" * 32}}, ckpt)

@@ -89,3 +89,13 @@ def test_train_split_takes_groups_and_lists_as_the_pose_model_does(tiny_model, t
     assert {c["file"] for c in more} - {c["file"] for c in plain} == {"hdm05/1/HDM_bd_depositFloorR_001_120.amc"}
     assert [c["file"] for c in val] == [c["file"] for c in val2]
     assert all("hdm05" not in c["file"] for c in plain)
+
+
+def test_card_splits_add_the_unseen_actors_when_one_was_trained_on(tmp_path):
+    from gaip_mocap.models.translation_export import metric_splits
+    (tmp_path / "manifest.json").write_text(json.dumps({"version": 1, "clips": [
+        {"id": "a", "split": "train", "subject": "cmu:2"}, {"id": "b", "split": "crosslab", "subject": "hdm05:bd"},
+        {"id": "c", "split": "crosslab", "subject": "hdm05:bk"}]}))
+    plain = metric_splits({"data": {}}, tmp_path)
+    assert plain == ("val", "holdout", "crosslab")
+    assert metric_splits({"data": {"train_split": ["train", "crosslab_select"]}}, tmp_path) == plain + ("crosslab_report",)
