@@ -26,6 +26,9 @@ every weight by about lr, which knocks a trained model off its minimum).
 train.smooth_weight (default 0) adds losses.loss_smooth, the FK joints' frame-to-frame acceleration
 against the truth's (not in the paper: aimed at the jitter that sensor noise causes);
 train.smooth_spare (m per frame^2, default 0: off) lowers that term where the truth itself accelerates.
+train.online_smooth_weight (default 0) adds the same term on the online path's outputs (online_smoothness:
+the sliding 26-frame windows of train.online_smooth_windows training windows, each one's output at the
+online protocol's index); about +1/3 of a step's compute at 4 windows of 128 frames in a batch of 256.
 train.ema_decay (default 0: off) keeps an exponential moving average of the weights
 (models/weight_average.py); it is validated beside the raw weights (val_ema.csv), saved in every
 checkpoint, and written as OUT/ema.pt, which models.export takes like best.pt.
@@ -57,7 +60,7 @@ from .regressor import build_model
 from .weight_average import WeightAverage
 
 TRAIN_COLS = ["step", "phase", "elapsed_s", "lr", "loss_l", "loss_a", "loss_rot", "loss_pos",
-              "loss_adv", "loss_d", "frames_per_s", "loss_smooth"]
+              "loss_adv", "loss_d", "frames_per_s", "loss_smooth", "loss_online_smooth"]
 VAL_COLS = ["step", "phase", "elapsed_s", "val_l", "val_a", "val_rot", "val_pos", "val_ang_deg",
             "val_pos_cm"]
 
@@ -74,6 +77,7 @@ def load_config(path):
 TRAIN_DEFAULTS = {"noise_leaf": 0.04, "noise_pos": 0.025, "d_every": 4, "use_adv": True,
                   "use_pos_loss": True, "adv_weight": 0.01, "grad_clip": 1.0, "lr_min_ratio": 0.05,
                   "log_every": 20, "val_every": 200, "ckpt_every": 100, "smooth_weight": 0.0, "smooth_spare": 0.0, "warmup_steps": 0,
+                  "online_smooth_weight": 0.0, "online_smooth_windows": 4,
                   "ema_decay": 0.0}
 
 
@@ -174,13 +178,35 @@ def joint_step(model, disc, batch, tgt, tc):
         out["loss_pos"] = L.loss_fk(pred["rot6d"], tgt, fk)
     if tc["smooth_weight"]:
         out["loss_smooth"] = L.loss_smooth(fk, tgt, tc["smooth_spare"])
+    if tc["online_smooth_weight"]:
+        out["loss_online_smooth"] = online_smoothness(model, batch, tgt, int(tc["online_smooth_windows"]))
     if disc is not None:
         out["loss_adv"] = L.loss_adv(disc(rot))
     return out, rot
 
 
+def online_smoothness(model, batch, tgt, n_windows):
+    """losses.loss_smooth on what the engine's online mode outputs: for the first n_windows training
+    windows, every sliding PAST + 1 + FUTURE window's output at index PAST, in sequence (frame-to-frame
+    jitter of the live path comes from consecutive windows disagreeing, which a long window never shows)."""
+    from gaip_mocap.gaip_blender.online_protocol import FUTURE, PAST
+    ori, acc = batch["ori"][:n_windows], batch["acc"][:n_windows]
+    k, T = ori.shape[:2]
+    W = PAST + 1 + FUTURE
+    if T < W + 2:
+        raise ValueError(f"train.online_smooth_weight needs data.window >= {W + 2} frames, got {T}")
+    idx = torch.arange(T - W + 1, device=ori.device)[:, None] + torch.arange(W, device=ori.device)[None]
+    n = idx.shape[0]
+    o = ori[:, idx].reshape(k * n, W, *ori.shape[2:])
+    a = acc[:, idx].reshape(k * n, W, *acc.shape[2:])
+    rot6d = model(o, a)["rot6d"][:, PAST]                        # (k*n, ...) one frame per window
+    fk = L.fk_positions(sixd_to_matrix(rot6d.reshape(k, n, *rot6d.shape[1:])))
+    return L.loss_smooth(fk, {"fk": tgt["fk"][:k, PAST:PAST + n]})
+
+
 def weighted_total(parts, tc):
-    weights = {"loss_adv": tc["adv_weight"], "loss_smooth": tc["smooth_weight"]}
+    weights = {"loss_adv": tc["adv_weight"], "loss_smooth": tc["smooth_weight"],
+               "loss_online_smooth": tc["online_smooth_weight"]}
     return sum(v * weights.get(k, 1.0) for k, v in parts.items())
 
 

@@ -153,6 +153,35 @@ def test_smooth_spare_lowers_the_term_only_where_the_truth_accelerates():
     assert abs(float(L.loss_smooth(impulse, tgt, 1e3)) / float(L.loss_smooth(impulse, tgt)) - 1) < 1e-6
 
 
+def test_online_smoothness_scores_the_online_protocols_frame_sequence():
+    """online_smoothness equals loss_smooth over the frames the live path would output: one window of
+    PAST + 1 + FUTURE frames per output frame, its output at index PAST."""
+    from gaip_mocap.gaip_blender.online_protocol import FUTURE, PAST
+    from gaip_mocap.models.fk_torch import sixd_to_matrix
+    from gaip_mocap.models.train import online_smoothness
+    cfg, tc, sampler, model, *_ = _setup(window=40, batch=3)
+    model.eval()
+    batch = sampler.next()
+    tgt = L.targets(batch)
+    with torch.no_grad():
+        got = online_smoothness(model, batch, tgt, 2)
+        frames = range(PAST, 40 - FUTURE)
+        out = torch.stack([model(batch["ori"][:2, t - PAST:t + FUTURE + 1],
+                                 batch["acc"][:2, t - PAST:t + FUTURE + 1])["rot6d"][:, PAST] for t in frames], 1)
+        want = L.loss_smooth(L.fk_positions(sixd_to_matrix(out)), {"fk": tgt["fk"][:2, PAST:40 - FUTURE]})
+    assert float(got) > 0 and abs(float(got) - float(want)) < 1e-6 * max(1.0, float(want))
+
+
+def test_online_smooth_weight_logs_the_term(tmp_path):
+    out = tmp_path / "on"
+    assert main(["--config", TINY, "--synthetic", "3", "--out", str(out), "--steps", "3",
+                 "--set", "train.online_smooth_weight=5", "--set", "train.online_smooth_windows=1",
+                 "--set", "train.log_every=1", "--set", "train.pretrain_steps=0"]) == 0
+    rows = (out / "train.csv").read_text().splitlines()
+    col = rows[0].split(",").index("loss_online_smooth")
+    assert all(float(r.split(",")[col]) > 0 for r in rows[1:])
+
+
 def test_smooth_weight_adds_the_term_and_changes_the_step():
     cfg, tc, sampler, model, disc, opt_g, opt_d = _setup()
     batch = sampler.next()
