@@ -477,6 +477,14 @@ def _train(argv=None):
                     for n in ("train.csv", "val.csv", "val_ema.csv")}
             save_atomic({**state, "logs": logs, "device": str(dev)}, keep)
 
+    def validated(net, log, tag):      # validate, log the row, print it; the figures
+        v = validate(net, vb)
+        log.write({"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}",
+                   **{k: f"{x:.5g}" for k, x in v.items()}})
+        print(f"[{cfg['name']}] val step {step}{tag}: ang {v['val_ang_deg']:.2f} deg, "
+              f"pos {v['val_pos_cm']:.2f} cm, rot {v['val_rot']:.4g}", flush=True)
+        return v
+
     model.train()
     t0, elapsed = time.time(), elapsed0
     acc_sum, acc_n, frames_done, t_last = {}, 0, 0, time.time()
@@ -522,22 +530,14 @@ def _train(argv=None):
                   f"elapsed {elapsed / 60:.1f} min eta {eta:.1f} min", flush=True)
             acc_sum, acc_n, frames_done, t_last = {}, 0, 0, time.time()
         if step % tc["val_every"] == 0 or last:
-            v = validate(model, vb)
-            vlog.write({"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}",
-                        **{k: f"{x:.5g}" for k, x in v.items()}})
-            print(f"[{cfg['name']}] val step {step}: ang {v['val_ang_deg']:.2f} deg, "
-                  f"pos {v['val_pos_cm']:.2f} cm, rot {v['val_rot']:.4g}", flush=True)
+            v = validated(model, vlog, "")
             if phase == "joint" and v["val_pos_cm"] < best:
                 best, best_step = v["val_pos_cm"], step
                 best_state = {k: t.detach().cpu().clone() for k, t in model.state_dict().items()}
                 checkpoint(out_dir / "best.pt")
             if ema is not None:
                 ema_model.load_state_dict(ema.state)
-                e = validate(ema_model, vb)
-                elog.write({"step": step, "phase": phase, "elapsed_s": f"{elapsed:.1f}",
-                            **{k: f"{x:.5g}" for k, x in e.items()}})
-                print(f"[{cfg['name']}] val step {step} (ema): ang {e['val_ang_deg']:.2f} deg, "
-                      f"pos {e['val_pos_cm']:.2f} cm, rot {e['val_rot']:.4g}", flush=True)
+                validated(ema_model, elog, " (ema)")
         if step % tc["ckpt_every"] == 0 or last or step == n_pre:
             checkpoint()
     checkpoint()
