@@ -3,7 +3,7 @@
     python -m gaip_mocap.devtools.model_report --model 1.1.0=models/gaip.onnx --model cand=/tmp/c/gaip.onnx
            [--cache cache/corpus] [--splits val crosslab_select crosslab_report] [--noise none light field]
            [--modes offline online]
-           [--jobs 2] [--out runs/model_report] [--json OUT] [--markdown]
+           [--jobs 2] [--out runs/model_report] [--json OUT] [--markdown] [--online-blend on|off]
 
 Each cell is `python -m gaip_blender evaluate --model M --source <the split's clips> --noise N --mode X
 --json <out>/<label>/<split>_<noise>_<mode>.json`, as a user would run it (`field` calibrates). The
@@ -56,12 +56,21 @@ def cell_path(out, label, split, noise, mode):
     return Path(out) / label / f"{split}_{noise}_{mode}.json"
 
 
-def run_cell(model, sources, noise, mode, path):
-    if path.exists() and path.stat().st_mtime > Path(model).stat().st_mtime:
+def reusable(path, model, mode, blend):
+    """A cell newer than its model, and an online one made with the same blend setting (cells written
+    before the blend existed read index 20 alone)."""
+    if not path.exists() or path.stat().st_mtime <= Path(model).stat().st_mtime:
+        return False
+    return mode != "online" or json.loads(path.read_text()).get("online_blend", False) == blend
+
+
+def run_cell(model, sources, noise, mode, path, blend=True):
+    if reusable(path, model, mode, blend):
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "gaip_blender", "evaluate", "--model", str(model), "--noise", noise,
-           "--mode", mode, "--json", str(path), "--source", *map(str, sources)]
+           "--mode", mode, "--json", str(path), "--online-blend", "on" if blend else "off",
+           "--source", *map(str, sources)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd[:10])} ... failed ({done.returncode}): {done.stderr[-2000:]}")
@@ -106,6 +115,8 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=max(1, min(2, os.cpu_count() or 1)))
     ap.add_argument("--out", default="runs/model_report")
     ap.add_argument("--json", type=Path, help="write every cell's figures as JSON")
+    ap.add_argument("--online-blend", choices=("on", "off"), default="on",
+                    help="online cells blend the windows holding each frame (on) or read index 20 (off)")
     args = ap.parse_args(argv)
     models = {}
     for item in args.model:
@@ -120,7 +131,8 @@ def main(argv=None):
         groups[s] = (base, None if base == s else split_sources(args.cache, s))
     bases = sorted({b for b, _ in groups.values()})
     sources = {b: split_sources(args.cache, b) for b in bases}
-    jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m))
+    blend = args.online_blend == "on"
+    jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m), blend)
             for label in models for b in bases for n in args.noise for m in args.modes]
     with ThreadPoolExecutor(args.jobs) as pool:
         for path in pool.map(lambda j: run_cell(*j), jobs):

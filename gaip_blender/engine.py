@@ -10,7 +10,9 @@ GRUs faster per frame than one long sequence. Settings: the model card's `infere
 defaults here, which keep the shipped model's chunked result within 0.01-0.02 deg mean joint angle of
 the whole-take result (the trained GRUs remember ~100 frames; `python -m devtools.engine_check`).
 Online: the protocol in online_protocol (26-frame window, output at index 20), either over a whole take
-(`solve_online`, windows batched) or live (`stream()`, one session.run per pushed frame).
+(`solve_online`, windows batched) or live (`stream()`, one session.run per pushed frame). By default each
+frame's output is the online_blend of the five windows that already hold it (no extra graph call, no extra
+latency); `online_blend=False` reads index 20 alone.
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.
 Root translation: when the model card names a translation graph (gaip_blender.translation), each pose
 window's `joints` go through it in the same windows (offline the same chunks, online the same 26-frame
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import online_protocol as op
+from .online_blend import StreamBlend, TakeBlend
 from . import root_motion
 from .errors import InputError
 from .model_card import DEFAULT_MODEL, default_card_path, verify_model
@@ -61,9 +64,12 @@ def chunk_plan(num_frames, chunk, context):
 
 class Engine:
     def __init__(self, model_path=None, card_path=None, threads=1, chunk=None, context=None, batch=None,
-                 translation=True):
+                 translation=True, online_blend=True):
         """translation: True = the translation graph the card names (none named: in place, see
-        translation_note), False = none, or the path of a translation .onnx to use instead."""
+        translation_note), False = none, or the path of a translation .onnx to use instead.
+        online_blend: online output = the blend of the windows holding a frame (online_blend), else the
+        window read at index 20 alone."""
+        self.online_blend = bool(online_blend)
         self.card, self.session = verify_model(model_path, card_path, threads)
         tuning = self.card.get("inference") or {}
         self.chunk = int(chunk or tuning.get("chunk", DEFAULT_CHUNK))
@@ -163,20 +169,30 @@ class Engine:
 
     def _online(self, ori, acc, tm=None):
         num = ori.shape[0]
-        pose, joints = self._alloc(num)
-        contact, velocity = self._alloc_translation(num, tm)
+        blend = TakeBlend(num) if self.online_blend else None
+        if blend is None:
+            pose, joints = self._alloc(num)
+            contact, velocity = self._alloc_translation(num, tm)
         for start in range(0, num, ONLINE_BATCH):
             stop = min(start + ONLINE_BATCH, num)
             idx = op.all_window_indices(num, start, stop)
             p, j = self.run_windows(ori[idx], acc[idx])
+            c = v = None
+            if tm is not None:
+                c, v = tm.run(ori[idx], acc[idx], j)
+            if blend is not None:
+                blend.add(start, {"pose": p, "joints": j, "contact": c, "velocity": v})
+                continue
             pose[start:stop] = p[:, op.OUTPUT_INDEX]
             if joints is not None:
                 joints[start:stop] = j[:, op.OUTPUT_INDEX]
-            if tm is not None:
-                c, v = tm.run(ori[idx], acc[idx], j)
+            if c is not None:
                 contact[start:stop] = c[:, op.OUTPUT_INDEX]
                 velocity[start:stop] = v[:, op.OUTPUT_INDEX]
-        return pose, joints, contact, velocity
+        if blend is None:
+            return pose, joints, contact, velocity
+        out = blend.result()
+        return out["pose"], out.get("joints"), out.get("contact"), out.get("velocity")
 
 
 class OnlineStream:
@@ -193,6 +209,7 @@ class OnlineStream:
         self.tracker = None if tm is None else root_motion.RootTracker(engine.fps, floor, tm.low, tm.high,
                                                                        tm.foot_weight)
         self.holder = SampleHolder()
+        self.blend = StreamBlend() if engine.online_blend else None
         w = op.WINDOW
         self._ori = np.zeros((1, 2 * w, 6, 3, 3), np.float32)
         self._acc = np.zeros((1, 2 * w, 6, 3), np.float32)
@@ -218,17 +235,34 @@ class OnlineStream:
                 self._ori[0, slot] = ori
                 self._acc[0, slot] = acc
 
-    def _evaluate(self):
+    def _evaluate(self, frame):
+        """Run the window read at `frame` (counting pushed frames from 0) -> that frame's pose."""
         start = self._pos + 1  # oldest frame of the window
         ori = self._ori[:, start:start + op.WINDOW]
         acc = self._acc[:, start:start + op.WINDOW]
         pose, joints = self.engine.run_windows(ori, acc)
-        self.last_joints = joints[0, op.OUTPUT_INDEX] if joints is not None else None
+        c = v = None
         if self.tracker is not None:
             c, v = self.translation.run(ori, acc, joints)
-            self.last_contact = c[0, op.OUTPUT_INDEX]
-            self.last_trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], self.last_joints)
-        return pose[0, op.OUTPUT_INDEX]
+        if self.blend is not None:
+            out = {"pose": pose[0]}
+            for name, w in (("joints", joints), ("contact", c), ("velocity", v)):
+                if w is not None:
+                    out[name] = w[0]
+            self.blend.add(frame, out)
+            out = self.blend.pop(frame)
+            pose_t, self.last_joints = out["pose"], out.get("joints")
+            c_t, v_t = out.get("contact"), out.get("velocity")
+        else:
+            pose_t = pose[0, op.OUTPUT_INDEX]
+            self.last_joints = joints[0, op.OUTPUT_INDEX] if joints is not None else None
+            c_t = v_t = None
+            if c is not None:
+                c_t, v_t = c[0, op.OUTPUT_INDEX], v[0, op.OUTPUT_INDEX]
+        if self.tracker is not None:
+            self.last_contact = c_t
+            self.last_trans = self.tracker.step(c_t, v_t, self.last_joints)
+        return pose_t
 
     def push(self, ori_t, acc_t, valid_t=None):
         """Enter one frame (ori (6,3,3), acc (6,3)); returns the pose (24,3,3) of frame t-5, or None."""
@@ -241,7 +275,7 @@ class OnlineStream:
         if self.pushed - 1 - op.LATENCY < 0:
             return None
         self.last_frame = self.skipped + self.pushed - 1 - op.LATENCY
-        return self._evaluate()
+        return self._evaluate(self.pushed - 1 - op.LATENCY)
 
     def flush(self):
         """End of take: poses of the frames still waiting, the last frame repeated into the future.
@@ -259,12 +293,14 @@ class OnlineStream:
             frame = t - op.LATENCY
             if frame >= first:
                 self.last_frame = self.skipped + frame
-                out.append(self._evaluate())
+                out.append(self._evaluate(frame))
                 self.flushed_trans.append(self.last_trans)
         self.pushed = 0  # the stream is finished; a new push starts a new take
         self.skipped = 0
         self.holder = SampleHolder()
         self.filled = self.holder.filled
+        if self.blend is not None:
+            self.blend.reset()
         if self.tracker is not None:
             self.tracker.reset()
         return out

@@ -2,7 +2,7 @@
 
   python -m gaip_blender evaluate --model MODEL.onnx --source PATH... [--skeleton-map JSON]
          [--mode offline|online] [--noise SPEC] [--seed N] [--json OUT] [--smpl-model SMPL.npz]
-         [--calibrate | --no-calibrate] [--tpose-deg D] [--hold-deg D]
+         [--calibrate | --no-calibrate] [--tpose-deg D] [--hold-deg D] [--online-blend on|off]
 
 --calibrate puts the live calibration in the loop (mocap sources only): the hold and T-pose the wizard
 asks for are synthesised with the take's own sensors (same seed: same mounting offsets, bias and site
@@ -18,7 +18,9 @@ with mocap_data.imu_synth, with the sensor realism of --noise: none, light, real
 key=value,... as for `synth`), or an IMU file with ground truth (a .gtake written by `synth`, a DIP-IMU
 .pkl). Folders are searched for both. Offline runs each whole sequence through the bidirectional
 graph; online uses the exact live protocol (20 past + current + 5 future frames, output at index 20;
-gaip_blender.online_protocol). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
+gaip_blender.online_protocol), with each frame blended over the five windows that hold it as the live
+stream does (gaip_blender.online_blend; --online-blend off reads index 20 alone, the paper's protocol;
+the JSON says which under "online_blend"). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
 100 m/s^3; mesh error only with --smpl-model, your own SMPL .npz, else null). Per-sequence means, then the mean
 and std over sequences. A file that fails is reported and skipped; the exit status is then 1.
 Root translation (devtools/translation_report.py, mocap_data.translation_metrics): root_err_cm,
@@ -51,6 +53,9 @@ def add_arguments(parser):
     parser.add_argument("--smpl-model", type=Path, default=None,
                         help="your SMPL model (.npz) for the mesh error; without it mesh_cm is null")
     parser.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    parser.add_argument("--online-blend", choices=("on", "off"), default="on",
+                        help="online mode: blend the windows that hold each frame (on, what the live stream "
+                             "does) or read index 20 alone (off, the paper's protocol)")
     parser.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
                         help="synthesise a calibration session and calibrate the take's raw readings before "
                              "scoring (default: on for --noise field, else off)")
@@ -216,13 +221,16 @@ def run(args):
     if args.calibrate:
         from gaip_mocap.mocap_data.calibration_synth import session_from
         session_from(args.tpose_deg, args.hold_deg)   # checked before any work
-    engine = Engine(args.model, args.card, threads=args.threads)  # verified before any work
+    engine = Engine(args.model, args.card, threads=args.threads,
+                    online_blend=getattr(args, "online_blend", "on") == "on")  # verified before any work
     items = collect(args.source)
     per_seq, failures = evaluate(engine, items, args, realism)
     if not per_seq:
         raise GaipError(f"no sequence could be evaluated ({len(failures)} failed)")
     from ..translation_report import add_to_result, format_table as translation_table
     result = add_to_result(result_json(args.model, args.mode, per_seq), per_seq, engine)
+    if args.mode == "online":
+        result["online_blend"] = engine.online_blend
     if args.calibrate:
         from gaip_mocap.mocap_data.calibration_synth import aggregate as aggregate_calibration
         result["calibration"] = {"noise": realism.as_dict(), "seed": args.seed,

@@ -125,12 +125,10 @@ def test_chunked_offline_matches_whole_take(tiny_model):
     assert mean_angle_deg(seams, whole) > err
 
 
-def test_online_equals_direct_window_evaluation(tiny_model):
-    eng = Engine(*tiny_model)
-    num = 60
-    ori, acc = random_take(num, seed=5)
+def _streamed(eng, ori, acc):
+    num = len(ori)
     stream = eng.stream()
-    streamed = {}
+    streamed, joints = {}, {}
     for t in range(num):
         pose = stream.push(ori[t], acc[t])
         if t < op.LATENCY:
@@ -138,18 +136,87 @@ def test_online_equals_direct_window_evaluation(tiny_model):
         else:
             assert stream.last_frame == t - op.LATENCY
             streamed[t - op.LATENCY] = pose
+            joints[t - op.LATENCY] = stream.last_joints
     tail = stream.flush()
     for k, pose in enumerate(tail):
         streamed[num - op.LATENCY + k] = pose
     assert sorted(streamed) == list(range(num))
+    return streamed, joints
+
+
+def _direct(eng, ori, acc, i):
+    idx = op.window_indices(i, len(ori))
+    return eng.run_windows(ori[idx][None].astype(np.float32), acc[idx][None].astype(np.float32))
+
+
+def test_online_without_blend_equals_direct_window_evaluation(tiny_model):
+    eng = Engine(*tiny_model, online_blend=False)
+    num = 60
+    ori, acc = random_take(num, seed=5)
+    streamed, _ = _streamed(eng, ori, acc)
     batched = eng.solve_online(ori, acc)
     for i in (0, 3, 19, 20, 30, num - 6, num - 1):
-        idx = op.window_indices(i, num)
-        direct, _ = eng.run_windows(ori[idx][None].astype(np.float32), acc[idx][None].astype(np.float32))
+        direct, _ = _direct(eng, ori, acc, i)
         assert np.abs(streamed[i] - direct[0, op.OUTPUT_INDEX]).max() < 1e-5
         assert np.abs(batched[i] - direct[0, op.OUTPUT_INDEX]).max() < 1e-5
     # the start really is "first frame repeated into the past"
     assert list(op.window_indices(2, num)[:19]) == [0] * 19
+
+
+def test_online_blend_is_the_weighted_mean_of_the_windows_holding_the_frame(tiny_model):
+    """Frame i = Gram-Schmidt of sum_j w_j * (window read at i - j)[20 + j] / sum_j w_j, w = 5..1, j <= i;
+    the stream, the batched take (across a batch boundary) and this direct sum agree."""
+    from gaip_mocap.gaip_blender import online_blend as ob
+    from gaip_mocap.gaip_blender import engine as engine_module
+
+    eng = Engine(*tiny_model)
+    num = 60
+    ori, acc = random_take(num, seed=5)
+    streamed, joints = _streamed(eng, ori, acc)
+    batch = engine_module.ONLINE_BATCH
+    engine_module.ONLINE_BATCH = 16  # several batches: a frame's windows straddle a batch boundary
+    try:
+        sol = eng.solve(ori, acc, mode="online")
+    finally:
+        engine_module.ONLINE_BATCH = batch
+    plain = Engine(*tiny_model, online_blend=False).solve_online(ori, acc)
+    for i in (0, 1, 3, 16, 17, 20, 31, 32, num - 6, num - 1):
+        total, weight, jsum = np.zeros((24, 3, 3)), 0.0, np.zeros((24, 3))
+        for j, w in enumerate((5, 4, 3, 2, 1)):
+            if i - j < 0:
+                break
+            p, jt = _direct(eng, ori, acc, i - j)
+            total += w * p[0, op.OUTPUT_INDEX + j]
+            jsum += w * jt[0, op.OUTPUT_INDEX + j]
+            weight += w
+        want = ob.gram_schmidt(total / weight)
+        assert np.abs(streamed[i] - want).max() < 1e-5, i
+        assert np.abs(sol.pose[i] - want).max() < 1e-5, i
+        assert np.abs(sol.joints[i] - jsum / weight).max() < 1e-5, i
+        if i in joints:
+            assert np.abs(joints[i] - jsum / weight).max() < 1e-5, i
+    # frame 0 has one window, so it is that window's output; later frames really are blended
+    assert np.abs(sol.pose[0] - plain[0]).max() < 1e-5
+    assert np.abs(sol.pose[30] - plain[30]).max() > 1e-4
+    # the blend is made of rotations
+    rtr = np.einsum("tjki,tjkl->tjil", sol.pose.astype(np.float64), sol.pose.astype(np.float64))
+    assert np.abs(rtr - np.eye(3)).max() < 1e-5 and np.linalg.det(sol.pose).min() > 0.999
+
+
+def test_gram_schmidt_keeps_rotations_and_repairs_a_mean():
+    from gaip_mocap.gaip_blender import online_blend as ob
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+
+    rng = np.random.default_rng(3)
+    r = axis_angle_to_matrix(rng.normal(size=(50, 3)))
+    assert np.abs(ob.gram_schmidt(r) - r).max() < 1e-12
+    near = axis_angle_to_matrix(rng.normal(size=(50, 3)) * 0.05) @ r
+    mean = ob.gram_schmidt((r + near) / 2)
+    assert np.abs(np.einsum("tki,tkl->til", mean, mean) - np.eye(3)).max() < 1e-12
+    # within the two: its angle to each is below their angle to each other
+    def angle(a, b):
+        return np.arccos(np.clip((np.trace(np.swapaxes(a, -1, -2) @ b, axis1=-2, axis2=-1) - 1) / 2, -1, 1))
+    assert (angle(mean, r) < angle(r, near)).all() and (angle(mean, near) < angle(r, near)).all()
 
 
 def test_online_differs_from_offline_but_not_wildly(tiny_model):

@@ -85,8 +85,17 @@ def test_online_mode_uses_the_online_protocol(tmp_path, tiny_model):  # noqa: F8
     assert rc == 0
     res = json.loads(out.read_text())
     expect = sequence_metrics(Engine(*tiny_model).solve_online(ori, acc), pose)
-    assert res["mode"] == "online"
+    assert res["mode"] == "online" and res["online_blend"] is True
     assert res["per_sequence"][0]["ang_deg"] == pytest.approx(expect["ang_deg"], rel=1e-5)
+    # --online-blend off is the paper's protocol (index 20 alone), and it is a different result
+    out_off = tmp_path / "off.json"
+    assert main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "c.gtake"),
+                 "--mode", "online", "--online-blend", "off", "--json", str(out_off)]) == 0
+    off = json.loads(out_off.read_text())
+    plain = sequence_metrics(Engine(*tiny_model, online_blend=False).solve_online(ori, acc), pose)
+    assert off["online_blend"] is False
+    assert off["per_sequence"][0]["ang_deg"] == pytest.approx(plain["ang_deg"], rel=1e-5)
+    assert off["per_sequence"][0]["jitter"] != pytest.approx(res["per_sequence"][0]["jitter"], rel=1e-3)
 
 
 def test_failed_source_is_reported_and_others_continue(tmp_path, tiny_model, capsys):  # noqa: F811

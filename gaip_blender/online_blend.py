@@ -1,0 +1,103 @@
+"""Online blend: the estimate of frame t is the weighted mean of every window that already holds it.
+
+When the newest frame is t + FUTURE, the windows whose output index PAST falls on t - j (j = 0 ..
+FUTURE - 1) have all been run, and each holds frame t at index PAST + j, with FUTURE - j frames after it.
+Their outputs for t are already computed, so blending them costs no graph call and no latency. The weight
+of each is the number of frames after t that it saw (5, 4, 3, 2, 1): the window read at PAST counts most.
+Rotations are averaged as matrices and brought back to a rotation by Gram-Schmidt on the first two
+columns (the same map as the network's 6D output); positions, contacts and velocities are averaged as
+they are. The blend averages away the window-to-window disagreement that makes online output jitter
+more than offline output (docs/references.md#online-protocol). At a take's start a frame has fewer windows
+(frame 0 only its own) and the weights present are renormalised.
+"""
+import numpy as np
+
+from . import online_protocol as op
+
+WEIGHTS = np.arange(op.FUTURE, 0, -1, dtype=np.float64)  # (5, 4, 3, 2, 1) for j = 0 .. FUTURE - 1
+SPAN = len(WEIGHTS)
+
+
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
+def gram_schmidt(m):
+    """(..., 3, 3) near-rotations -> rotations: columns b1 = a1/|a1|, b2 = a2 without its b1 part, b1 x b2."""
+    flat = m.reshape(-1, 3, 3)
+    a1, a2 = flat[:, :, 0], flat[:, :, 1]
+    b1 = a1 / np.sqrt((a1 * a1).sum(axis=1, keepdims=True))
+    a2 = a2 - (b1 * a2).sum(axis=1, keepdims=True) * b1
+    b2 = a2 / np.sqrt((a2 * a2).sum(axis=1, keepdims=True))
+    b3 = b1[:, _NEXT] * b2[:, _AFTER] - b1[:, _AFTER] * b2[:, _NEXT]
+    return np.stack([b1, b2, b3], axis=-1).reshape(m.shape)
+
+
+class TakeBlend:
+    """Whole take in batches of windows: add(start, name -> (n, WINDOW, ...)) for rows start .. start+n-1 in
+    order, then result(). Memory: one (T, ...) sum per output."""
+
+    def __init__(self, num, rotations=("pose",)):
+        self.num, self.rotations = int(num), rotations
+        self.total, self.weight = {}, np.zeros(self.num, np.float64)
+
+    def add(self, start, windows):
+        n = None
+        for name, w in windows.items():
+            if w is None:
+                continue
+            n = w.shape[0]
+            total = self.total.setdefault(name, np.zeros((self.num,) + w.shape[2:], np.float64))
+            for j in range(SPAN):
+                stop = min(start + n + j, self.num)
+                if start + j < stop:
+                    total[start + j:stop] += WEIGHTS[j] * w[:stop - start - j, op.OUTPUT_INDEX + j]
+        if n is None:
+            return
+        for j in range(SPAN):
+            stop = min(start + n + j, self.num)
+            if start + j < stop:
+                self.weight[start + j:stop] += WEIGHTS[j]
+
+    def result(self, dtype=np.float32):
+        out = {}
+        for name, total in self.total.items():
+            mean = total / self.weight.reshape((self.num,) + (1,) * (total.ndim - 1))
+            out[name] = (gram_schmidt(mean) if name in self.rotations else mean).astype(dtype)
+        return out
+
+
+class StreamBlend:
+    """Live: add(frame, name -> (WINDOW, ...)) for the window read at `frame` (frames in order, from 0),
+    then pop(frame) -> name -> blended (...) of that frame, which no later window changes. The outputs
+    travel as one flat row per frame, so a frame costs a few array operations whatever their number."""
+
+    def __init__(self, rotations=("pose",)):
+        self.rotations = rotations
+        self.reset()
+
+    def reset(self):
+        self.layout = None  # [(name, shape, size)] fixed by the first add
+        self.ring = None  # (SPAN, sum of sizes) weighted sums, slot = frame % SPAN
+        self.weight = np.zeros(SPAN, np.float64)
+
+    def add(self, frame, windows):
+        if self.layout is None:
+            self.layout = [(n, w.shape[1:], int(np.prod(w.shape[1:]))) for n, w in windows.items()]
+            self.ring = np.zeros((SPAN, sum(size for _, _, size in self.layout)), np.float64)
+        rows = np.concatenate([windows[n][op.OUTPUT_INDEX:op.OUTPUT_INDEX + SPAN].reshape(SPAN, size)
+                               for n, _, size in self.layout], axis=1)
+        slots = (frame + np.arange(SPAN)) % SPAN
+        self.ring[slots] += WEIGHTS[:, None] * rows
+        self.weight[slots] += WEIGHTS
+
+    def pop(self, frame, dtype=np.float32):
+        slot = frame % SPAN
+        row = self.ring[slot] / self.weight[slot]
+        self.ring[slot] = 0.0
+        self.weight[slot] = 0.0
+        out, at = {}, 0
+        for name, shape, size in self.layout:
+            mean = row[at:at + size].reshape(shape)
+            at += size
+            out[name] = (gram_schmidt(mean) if name in self.rotations else mean).astype(dtype)
+        return out
