@@ -101,10 +101,14 @@ class Engine:
         tm = self.translation if translation else None
         if mode not in ("offline", "online"):
             raise ValueError(f"mode must be 'offline' or 'online', not {mode!r}")
-        pose, joints, contact, velocity = (self._offline if mode == "offline" else self._online)(ori, acc, tm)
+        if mode == "offline":
+            pose, joints, contact, velocity = self._offline(ori, acc, tm)
+            root_joints = joints
+        else:
+            pose, joints, contact, velocity, root_joints = self._online(ori, acc, tm)
         trans = None
         if tm is not None:
-            trans = root_motion.take_translation(contact, velocity, joints, self.fps, floor, tm.low, tm.high,
+            trans = root_motion.take_translation(contact, velocity, root_joints, self.fps, floor, tm.low, tm.high,
                                                  tm.foot_weight)
         return Solution(pose, joints, filled, trans, contact)
 
@@ -168,31 +172,30 @@ class Engine:
         return pose, joints, contact, velocity
 
     def _online(self, ori, acc, tm=None):
+        """-> pose, joints (blended unless online_blend is off), contact, velocity and the joints the root
+        fusion runs on: the windows' index-20 outputs, which the blend leaves alone (the root drifts less
+        on them: docs/results.md, "The online blend")."""
         num = ori.shape[0]
+        pose, joints = self._alloc(num)
+        contact, velocity = self._alloc_translation(num, tm)
         blend = TakeBlend(num) if self.online_blend else None
-        if blend is None:
-            pose, joints = self._alloc(num)
-            contact, velocity = self._alloc_translation(num, tm)
         for start in range(0, num, ONLINE_BATCH):
             stop = min(start + ONLINE_BATCH, num)
             idx = op.all_window_indices(num, start, stop)
             p, j = self.run_windows(ori[idx], acc[idx])
-            c = v = None
-            if tm is not None:
-                c, v = tm.run(ori[idx], acc[idx], j)
-            if blend is not None:
-                blend.add(start, {"pose": p, "joints": j, "contact": c, "velocity": v})
-                continue
             pose[start:stop] = p[:, op.OUTPUT_INDEX]
             if joints is not None:
                 joints[start:stop] = j[:, op.OUTPUT_INDEX]
-            if c is not None:
+            if blend is not None:
+                blend.add(start, {"pose": p, "joints": j})
+            if tm is not None:
+                c, v = tm.run(ori[idx], acc[idx], j)
                 contact[start:stop] = c[:, op.OUTPUT_INDEX]
                 velocity[start:stop] = v[:, op.OUTPUT_INDEX]
         if blend is None:
-            return pose, joints, contact, velocity
+            return pose, joints, contact, velocity, joints
         out = blend.result()
-        return out["pose"], out.get("joints"), out.get("contact"), out.get("velocity")
+        return out["pose"], out.get("joints"), contact, velocity, joints
 
 
 class OnlineStream:
@@ -236,32 +239,23 @@ class OnlineStream:
                 self._acc[0, slot] = acc
 
     def _evaluate(self, frame):
-        """Run the window read at `frame` (counting pushed frames from 0) -> that frame's pose."""
+        """Run the window read at `frame` (counting pushed frames from 0) -> that frame's pose (blended
+        unless online_blend is off); the root tracker gets the window's index-20 outputs (see _online)."""
         start = self._pos + 1  # oldest frame of the window
         ori = self._ori[:, start:start + op.WINDOW]
         acc = self._acc[:, start:start + op.WINDOW]
         pose, joints = self.engine.run_windows(ori, acc)
-        c = v = None
-        if self.tracker is not None:
-            c, v = self.translation.run(ori, acc, joints)
+        root_joints = joints[0, op.OUTPUT_INDEX] if joints is not None else None
         if self.blend is not None:
-            out = {"pose": pose[0]}
-            for name, w in (("joints", joints), ("contact", c), ("velocity", v)):
-                if w is not None:
-                    out[name] = w[0]
-            self.blend.add(frame, out)
+            self.blend.add(frame, {"pose": pose[0]} if joints is None else {"pose": pose[0], "joints": joints[0]})
             out = self.blend.pop(frame)
             pose_t, self.last_joints = out["pose"], out.get("joints")
-            c_t, v_t = out.get("contact"), out.get("velocity")
         else:
-            pose_t = pose[0, op.OUTPUT_INDEX]
-            self.last_joints = joints[0, op.OUTPUT_INDEX] if joints is not None else None
-            c_t = v_t = None
-            if c is not None:
-                c_t, v_t = c[0, op.OUTPUT_INDEX], v[0, op.OUTPUT_INDEX]
+            pose_t, self.last_joints = pose[0, op.OUTPUT_INDEX], root_joints
         if self.tracker is not None:
-            self.last_contact = c_t
-            self.last_trans = self.tracker.step(c_t, v_t, self.last_joints)
+            c, v = self.translation.run(ori, acc, joints)
+            self.last_contact = c[0, op.OUTPUT_INDEX]
+            self.last_trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], root_joints)
         return pose_t
 
     def push(self, ori_t, acc_t, valid_t=None):

@@ -5,8 +5,9 @@ FUTURE - 1) have all been run, and each holds frame t at index PAST + j, with FU
 Their outputs for t are already computed, so blending them costs no graph call and no latency. The weight
 of each is the number of frames after t that it saw (5, 4, 3, 2, 1): the window read at PAST counts most.
 Rotations are averaged as matrices and brought back to a rotation by Gram-Schmidt on the first two
-columns (the same map as the network's 6D output); positions, contacts and velocities are averaged as
-they are. The blend averages away the window-to-window disagreement that makes online output jitter
+columns (the same map as the network's 6D output); joint positions are averaged as they are. The
+engine blends the pose and the joints; the root fusion keeps each window's index-20 outputs (on them
+the root drifts less: docs/results.md, "The online blend"). The blend averages away the window-to-window disagreement that makes online output jitter
 more than offline output (docs/references.md#online-protocol). At a take's start a frame has fewer windows
 (frame 0 only its own) and the weights present are renormalised.
 """

@@ -27,6 +27,7 @@ from .onnx_run import ort_session, ort_speed, random_inputs  # noqa: F401 (part 
 from .regressor import build_model
 
 OPSET = 17
+CONFIGS = Path(__file__).resolve().parent / "configs"
 IO_SPEC = {
     "inputs": {
         "ori": {"dtype": "float32", "shape": ["B", "T", 6, 3, 3],
@@ -49,7 +50,11 @@ IO_SPEC = {
     "normalisation": "inside the graph (paper eq. 5-6): R_i' = R_root^T R_i, a_i' = R_root^T (a_i - "
                      "a_root) for the five non-root sensors; the pelvis node keeps R_root and "
                      "R_root^T a_root. Feed raw calibrated data; do not normalise outside.",
-    "online_protocol": {"past": 20, "future": 5, "window": 26, "output_index": 20},
+    "online_protocol": {"past": 20, "future": 5, "window": 26, "output_index": 20,
+                        "blend_weights": [5, 4, 3, 2, 1],
+                        "blend": "the engine's online output of frame t is the weighted mean of the windows "
+                                 "read at t, t-1, ..., t-4 (each holds t at index 20 + j), rotations by "
+                                 "Gram-Schmidt; gaip_blender/online_blend.py"},
     "opset": OPSET,
 }
 
@@ -106,17 +111,28 @@ def parent_record(path):
     return rec
 
 
-def init_record(path):
-    """What a fine-tune started from (train.init_from): the checkpoint and, for a model recovered from a
-    shipped .onnx by models/recover.py, which one (version, sha256) and how to remake it."""
+def init_record(path, depth=0):
+    """What a fine-tune started from (train.init_from): the checkpoint, the config and command that made
+    it (models/configs/<name>.json), its data and augmentation, and, in turn, what it started from; for a
+    model recovered from a shipped .onnx by models/recover.py, which one (version, sha256) and how to
+    remake it."""
     rec = {"checkpoint": str(path)}
     if Path(path).is_file():
         st = torch.load(path, map_location="cpu", weights_only=False)
         src = st.get("recovered_from")
+        cfg = st.get("cfg") or {}
         if src:
             rec.update(recovered_from={k: src.get(k) for k in ("onnx", "version", "sha256")},
                        command=f"python -m models.recover --onnx {src.get('onnx')} --out {path}")
-        rec.update(steps=st.get("step"), hidden=st["cfg"]["model"].get("hidden"))
+        elif cfg.get("name") and (CONFIGS / f"{cfg['name']}.json").is_file():
+            rec.update(config_path=f"models/configs/{cfg['name']}.json",
+                       command=f"python -m models.train --config models/configs/{cfg['name']}.json --fresh",
+                       train_split=cfg.get("data", {}).get("train_split"), augment=cfg.get("augment"),
+                       wall_time_min=round(st.get("elapsed_s", 0) / 60, 1))
+        rec.update(steps=st.get("step"), hidden=cfg.get("model", {}).get("hidden"))
+        parent = cfg.get("train", {}).get("init_from")
+        if parent and not src and depth < 8:
+            rec["starts_from"] = init_record(parent, depth + 1)
     return rec
 
 

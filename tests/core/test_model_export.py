@@ -149,3 +149,25 @@ def test_card_records_a_recovered_start_and_whether_crosslab_was_trained_on(tmp_
     assert rec["recovered_from"] == {"onnx": "models/gaip.onnx", "version": "9.9.9", "sha256": "ab" * 32}
     assert rec["command"] == f"python -m models.recover --onnx models/gaip.onnx --out {ckpt}" and rec["hidden"] == 16
     assert init_record(tmp_path / "missing.pt") == {"checkpoint": str(tmp_path / "missing.pt")}
+
+
+def test_card_records_the_whole_chain_of_fine_tunes_back_to_the_recovered_start(tmp_path):
+    import torch
+    from gaip_mocap.models.export import init_record
+    root = tmp_path / "start.pt"
+    torch.save({"cfg": {"model": {"hidden": 16}}, "step": 0,
+                "recovered_from": {"onnx": "old.onnx", "version": "1.0.0", "sha256": "cd" * 32}}, root)
+    stage = tmp_path / "stage1.pt"   # a committed stage whose config is in models/configs
+    torch.save({"cfg": {"name": "gaip2_all", "model": {"hidden": 16}, "data": {"train_split": ["train", "crosslab"]},
+                        "augment": {"realism": "light"}, "train": {"init_from": str(root)}},
+                "step": 300, "elapsed_s": 600.0}, stage)
+    rec = init_record(stage)
+    assert rec["config_path"] == "models/configs/gaip2_all.json" and rec["steps"] == 300
+    assert rec["command"] == "python -m models.train --config models/configs/gaip2_all.json --fresh"
+    assert rec["augment"] == {"realism": "light"} and rec["train_split"] == ["train", "crosslab"]
+    assert rec["wall_time_min"] == 10.0
+    assert rec["starts_from"]["recovered_from"]["version"] == "1.0.0"
+    assert "starts_from" not in rec["starts_from"]
+    # a config name the repository does not hold gets no made-up command
+    torch.save({"cfg": {"name": "nowhere", "model": {"hidden": 16}, "train": {}}, "step": 5}, stage)
+    assert "command" not in init_record(stage)

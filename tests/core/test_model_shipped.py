@@ -25,11 +25,19 @@ def test_card_matches_the_file_and_documents_the_training():
         for key in ("sip_deg", "ang_deg", "pos_cm", "jitter"):
             assert np.isfinite(card["metrics"][mode][key]["mean"])
     assert max(card["export"]["parity_max_abs_diff"].values()) < 1e-4
+    # the online blend the engine applies is the one the card describes
+    from gaip_mocap.gaip_blender.online_blend import WEIGHTS
+    assert card["io"]["online_protocol"]["blend_weights"] == WEIGHTS.tolist()
+    # a fine-tune's card holds its whole chain of starts, down to a recovered release or a fresh run
+    start, depth = train.get("starts_from"), 0
+    while start is not None and depth < 8:
+        assert start["command"].startswith(("python -m models.train --config ", "python -m models.recover "))
+        start, depth = start.get("starts_from"), depth + 1
 
 
 @pytest.mark.parametrize("name,ratio", [
     ("cmu-daz_salsa_01_short.bvh", 0.3),              # CMU salsa (a training subject)
-    ("HDM_bd_depositFloorR_001_120_short.amc", 0.75),  # HDM05: another lab, never trained on
+    ("HDM_bd_depositFloorR_001_120_short.amc", 0.75),  # HDM05: another lab (in 2.0.0's training data)
 ])
 def test_trained_model_beats_the_rest_pose(name, ratio):
     from gaip_mocap.gaip_blender.engine import Engine
