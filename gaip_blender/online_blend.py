@@ -69,36 +69,40 @@ class TakeBlend:
 
 class StreamBlend:
     """Live: add(frame, name -> (WINDOW, ...)) for the window read at `frame` (frames in order, from 0),
-    then pop(frame) -> name -> blended (...) of that frame, which no later window changes. The outputs
-    travel as one flat row per frame, so a frame costs a few array operations whatever their number."""
+    then pop(frame) -> name -> blended (...) of that frame, which no later window changes. Each window
+    leaves its rows PAST .. PAST + SPAN - 1 (one flat row per frame, all outputs side by side) in a ring of
+    the last SPAN windows, and a frame is one gather and one weighted sum: a few array operations per
+    frame, whatever the number of outputs."""
 
     def __init__(self, rotations=("pose",)):
         self.rotations = rotations
         self.reset()
 
     def reset(self):
-        self.layout = None  # [(name, shape, size)] fixed by the first add
-        self.ring = None  # (SPAN, sum of sizes) weighted sums, slot = frame % SPAN
-        self.weight = np.zeros(SPAN, np.float64)
+        self.layout = None  # [(name, shape, offset, size)] fixed by the first add
+        self.rows = None  # (SPAN windows, SPAN rows, width): window slot = frame % SPAN
+        self.count = 0  # windows added since the reset
 
     def add(self, frame, windows):
         if self.layout is None:
-            self.layout = [(n, w.shape[1:], int(np.prod(w.shape[1:]))) for n, w in windows.items()]
-            self.ring = np.zeros((SPAN, sum(size for _, _, size in self.layout)), np.float64)
-        rows = np.concatenate([windows[n][op.OUTPUT_INDEX:op.OUTPUT_INDEX + SPAN].reshape(SPAN, size)
-                               for n, _, size in self.layout], axis=1)
-        slots = (frame + np.arange(SPAN)) % SPAN
-        self.ring[slots] += WEIGHTS[:, None] * rows
-        self.weight[slots] += WEIGHTS
+            self.layout, at = [], 0
+            for name, w in windows.items():
+                size = int(np.prod(w.shape[1:]))
+                self.layout.append((name, w.shape[1:], at, size))
+                at += size
+            self.rows = np.zeros((SPAN, SPAN, at), np.float64)
+        slot = self.rows[frame % SPAN]
+        for name, _, at, size in self.layout:
+            slot[:, at:at + size] = windows[name][op.OUTPUT_INDEX:op.OUTPUT_INDEX + SPAN].reshape(SPAN, size)
+        self.count += 1
 
     def pop(self, frame, dtype=np.float32):
-        slot = frame % SPAN
-        row = self.ring[slot] / self.weight[slot]
-        self.ring[slot] = 0.0
-        self.weight[slot] = 0.0
-        out, at = {}, 0
-        for name, shape, size in self.layout:
+        have = min(self.count, SPAN)  # windows read at frame, frame - 1, ..., frame - have + 1
+        j = np.arange(have)
+        w = WEIGHTS[:have] / WEIGHTS[:have].sum()
+        row = w @ self.rows[(frame - j) % SPAN, j]
+        out = {}
+        for name, shape, at, size in self.layout:
             mean = row[at:at + size].reshape(shape)
-            at += size
             out[name] = (gram_schmidt(mean) if name in self.rotations else mean).astype(dtype)
         return out
