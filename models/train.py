@@ -356,11 +356,14 @@ def _train(argv=None):
                          "models/checkpoints/NAME.pt; default: train.checkpoint)")
     ap.add_argument("--resume", action="store_true",
                     help="resume from OUT/last.pt or the --checkpoint copy; fail if there is neither")
+    ap.add_argument("--seed", type=int, help="override the config's seed (weights, sampler, augmentation)")
     args = ap.parse_args(argv)
     if args.resume and args.fresh:
         raise SystemExit("--resume and --fresh contradict each other")
 
     cfg = apply_overrides(load_config(args.config), args.set)
+    if args.seed is not None:
+        cfg["seed"] = int(args.seed)
     if args.budget_min is not None:
         cfg["train"]["budget_s"] = 60.0 * args.budget_min
     tc = train_settings(cfg)

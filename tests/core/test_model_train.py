@@ -247,3 +247,14 @@ def test_ema_run_writes_averaged_weights_that_resume_exactly(tmp_path):
     assert main(["--config", TINY, "--synthetic", "3", "--out", str(c), "--steps", "5"]) == 0
     with pytest.raises(SystemExit, match="ema_model"):
         main(["--config", TINY, "--synthetic", "3", "--out", str(c), *ema])
+
+
+def test_seed_flag_overrides_the_config_seed_and_changes_the_weights(tmp_path):
+    import torch
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for out, extra in ((a, []), (b, ["--seed", "7"]), (c, ["--seed", "7"])):
+        assert main(["--config", TINY, "--synthetic", "3", "--out", str(out), "--steps", "2", *extra]) == 0
+    assert json.loads((b / "run.json").read_text())["config"]["seed"] == 7
+    wa, wb, wc = (torch.load(p / "last.pt", weights_only=False)["model"] for p in (a, b, c))
+    assert any(not torch.equal(wa[k], wb[k]) for k in wa)      # another seed, other weights
+    assert all(torch.equal(wb[k], wc[k]) for k in wb)          # the same seed, the same run
