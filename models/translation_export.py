@@ -158,6 +158,10 @@ def main(argv=None):
         splits = metric_splits(cfg, cache)
         extra["metrics"] = evaluate_cache(pose_onnx, out, cache, splits=splits)
         extra["metrics"]["trained_on"] = {sp: sp != "holdout" and trained_on(cfg, sp, cache) for sp in splits}
+        pose_cfg = (json.loads(Path(args.pose_card).read_text()).get("training") or {}).get("config")
+        if pose_cfg and "data" in pose_cfg:   # the pose model's joints feed the network: what did it see?
+            extra["metrics"]["pose_trained_on"] = {
+                sp: trained_on(pose_cfg, "train" if sp == "holdout" else sp, cache) for sp in splits}
         extra["metrics"]["seconds"] = round(time.time() - t0, 1)
         write_card(out, card_path, version=args.version, name="translation", fps=60, **extra)
     print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB, sha256 {sha256_file(out)[:12]}...) and {card_path}")

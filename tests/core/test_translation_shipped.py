@@ -18,4 +18,7 @@ def test_the_shipped_pose_card_names_a_verified_translation_graph():
     assert card["training"]["pose_model"]["sha256"] == pose_card["sha256"]      # trained on these joints
     assert 0 < model.foot_weight <= 1 and model.low < model.high
     assert set(card["metrics"]) >= {"val", "holdout", "crosslab"}
+    # what the pose model whose joints it reads was trained on, split by split, beside its own
+    assert card["metrics"]["pose_trained_on"]["holdout"] is True
+    assert card["metrics"]["pose_trained_on"]["crosslab"] == pose_card["metrics_crosslab"]["trained_on"]
     assert Engine().translation.path == path
