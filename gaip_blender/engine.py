@@ -110,6 +110,10 @@ class Engine:
         if tm is not None:
             trans = root_motion.take_translation(contact, velocity, root_joints, self.fps, floor, tm.low, tm.high,
                                                  tm.foot_weight)
+            if joints is not root_joints:  # the blended pose is keyed: plant its feet (root_motion.plant_offset)
+                trans = trans + root_motion.plant_offset(contact, joints, root_joints, tm.low, tm.high, tm.foot_weight)
+                if floor:
+                    trans[:, 1] = np.maximum(trans[:, 1], root_motion.floor_height(joints))
         return Solution(pose, joints, filled, trans, contact)
 
     def solve_offline(self, ori, acc, valid=None):
@@ -255,7 +259,14 @@ class OnlineStream:
         if self.tracker is not None:
             c, v = self.translation.run(ori, acc, joints)
             self.last_contact = c[0, op.OUTPUT_INDEX]
-            self.last_trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], root_joints)
+            trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], root_joints)
+            if self.blend is not None:  # as Engine.solve: the blended pose's planted foot stays put
+                tm = self.translation
+                trans = trans + root_motion.plant_offset(self.last_contact, self.last_joints, root_joints,
+                                                         tm.low, tm.high, tm.foot_weight)[0]
+                if self.tracker.floor:
+                    trans[1] = max(trans[1], float(root_motion.floor_height(self.last_joints[None])[0]))
+            self.last_trans = trans
         return pose_t
 
     def push(self, ori_t, acc_t, valid_t=None):

@@ -68,6 +68,22 @@ def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT
     return w[:, None] * v_feet[rows, side] + (1.0 - w[:, None]) * velocity
 
 
+def plant_offset(contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DEFAULT_HIGH,
+                 foot_weight=DEFAULT_FOOT_WEIGHT):
+    """(T,3) to add to a trans fused from `fused_joints` when the pose that is keyed has `keyed_joints`
+    (the online blend's): it puts the supporting foot of the keyed pose where the fused foot stood, with
+    the fusion's own weight, so a planted foot does not slide by their difference. It is an offset per
+    frame, not a velocity, so it adds no drift."""
+    contact = np.asarray(contact, dtype=np.float64).reshape(-1, 2)
+    keyed = np.asarray(keyed_joints, dtype=np.float64).reshape(-1, 24, 3)
+    fused = np.asarray(fused_joints, dtype=np.float64).reshape(-1, 24, 3)
+    rows = np.arange(len(contact))
+    side = np.argmax(contact, axis=1)
+    w = foot_weight * contact_weight(contact[rows, side], low, high)
+    foot = np.asarray(FOOT_JOINTS)[side]
+    return -w[:, None] * (keyed[rows, foot] - fused[rows, foot])
+
+
 def integrate(velocity, fps, start):
     """Positions (T,3): p[0] = start, p[t] = p[t-1] + velocity[t] / fps."""
     v = np.asarray(velocity, dtype=np.float64).copy()

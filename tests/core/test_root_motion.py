@@ -102,3 +102,26 @@ def test_foot_weight_lets_the_velocity_correct_the_stride():
     assert np.abs(plain - mixed).max() > 0.05
     # the planted foot slides by the velocity branch's share of the difference, no more
     np.testing.assert_allclose(slide, 0.1 * np.linalg.norm(velocity - foot_only, axis=-1)[1:], atol=1e-9)
+
+
+def test_plant_offset_puts_the_keyed_poses_supporting_foot_where_the_fused_foot_stood():
+    rng = np.random.default_rng(5)
+    fused = stepping_joints(120)
+    keyed = fused + rng.normal(scale=0.01, size=fused.shape)        # the blended pose: feet a little off
+    contact = np.zeros((120, 2))
+    contact[:60, 0] = 1.0           # left certain
+    contact[60:90, 1] = 0.7         # right half way between the thresholds
+    contact[90:] = 0.2              # nobody on the ground
+    trans = RM.take_translation(contact, np.zeros((120, 3)), fused, FPS, foot_weight=1.0)
+    fixed = trans + RM.plant_offset(contact, keyed, fused, foot_weight=1.0)
+    # certain contact: the keyed foot is exactly where the fused one was
+    np.testing.assert_allclose(world_feet(fixed, keyed)[:60, 0], world_feet(trans, fused)[:60, 0], atol=1e-12)
+    # half weight: half of the difference is taken away
+    d = keyed[60:90, 11] - fused[60:90, 11]
+    np.testing.assert_allclose(fixed[60:90] - trans[60:90], -0.5 * d, atol=1e-12)
+    # no contact: no offset; and the offset never accumulates (it is per frame)
+    assert np.all(fixed[90:] == trans[90:])
+    assert np.abs(fixed - trans).max() < 0.05
+    # the fusion's foot_weight scales it
+    np.testing.assert_allclose(RM.plant_offset(contact, keyed, fused, foot_weight=0.5),
+                               0.5 * RM.plant_offset(contact, keyed, fused, foot_weight=1.0), atol=1e-12)

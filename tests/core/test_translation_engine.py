@@ -54,12 +54,13 @@ def test_chunked_offline_translation_matches_the_whole_take(tiny_pair):  # noqa:
     assert np.abs(a.trans - b.trans).max() < 0.05 * max(1.0, np.abs(a.trans).max())
 
 
-def test_live_stream_equals_the_online_solve(tiny_pair):  # noqa: F811
+@pytest.mark.parametrize("floor", [False, True])
+def test_live_stream_equals_the_online_solve(tiny_pair, floor):  # noqa: F811
     engine = Engine(*tiny_pair[:2])
     ori, acc = random_take(80, 4)
     ori, acc = ori.astype(np.float32), acc.astype(np.float32)
-    whole = engine.solve(ori, acc, mode="online").trans
-    stream, live = engine.stream(), []
+    whole = engine.solve(ori, acc, mode="online", floor=floor).trans
+    stream, live = engine.stream(floor=floor), []
     for t in range(len(ori)):
         if stream.push(ori[t], acc[t]) is not None:
             live.append(stream.last_trans)
