@@ -7,7 +7,8 @@ of each is the number of frames after t that it saw (5, 4, 3, 2, 1): the window 
 Rotations are averaged as matrices and brought back to a rotation by Gram-Schmidt on the first two
 columns (the same map as the network's 6D output); joint positions are averaged as they are. The
 engine blends the pose and the joints; the root fusion keeps each window's index-20 outputs (on them
-the root drifts less: docs/results.md, "The online blend"). The blend averages away the window-to-window disagreement that makes online output jitter
+the root drifts less: docs/results.md, "The online blend") and root_motion.plant_offset keeps the
+blended pose's supporting foot where the fused foot stood. The blend averages away the window-to-window disagreement that makes online output jitter
 more than offline output (docs/references.md#online-protocol). At a take's start a frame has fewer windows
 (frame 0 only its own) and the weights present are renormalised.
 """
