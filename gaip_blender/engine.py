@@ -111,9 +111,8 @@ class Engine:
             trans = root_motion.take_translation(contact, velocity, root_joints, self.fps, floor, tm.low, tm.high,
                                                  tm.foot_weight)
             if joints is not root_joints:  # the blended pose is keyed: plant its feet (root_motion.plant_offset)
-                trans = trans + root_motion.plant_offset(contact, joints, root_joints, tm.low, tm.high, tm.foot_weight)
-                if floor:
-                    trans[:, 1] = np.maximum(trans[:, 1], root_motion.floor_height(joints))
+                trans = root_motion.planted(trans, contact, joints, root_joints, tm.low, tm.high, tm.foot_weight,
+                                            floor)
         return Solution(pose, joints, filled, trans, contact)
 
     def solve_offline(self, ori, acc, valid=None):
@@ -180,17 +179,18 @@ class Engine:
         fusion runs on: the windows' index-20 outputs, which the blend leaves alone (the root drifts less
         on them: docs/results.md, "The online blend")."""
         num = ori.shape[0]
-        pose, joints = self._alloc(num)
-        contact, velocity = self._alloc_translation(num, tm)
         blend = TakeBlend(num) if self.online_blend else None
+        pose, joints = self._alloc(num)   # with the blend, pose comes from it (joints stay for the root)
+        contact, velocity = self._alloc_translation(num, tm)
         for start in range(0, num, ONLINE_BATCH):
             stop = min(start + ONLINE_BATCH, num)
             idx = op.all_window_indices(num, start, stop)
             p, j = self.run_windows(ori[idx], acc[idx])
-            pose[start:stop] = p[:, op.OUTPUT_INDEX]
             if joints is not None:
                 joints[start:stop] = j[:, op.OUTPUT_INDEX]
-            if blend is not None:
+            if blend is None:
+                pose[start:stop] = p[:, op.OUTPUT_INDEX]
+            else:
                 blend.add(start, {"pose": p, "joints": j})
             if tm is not None:
                 c, v = tm.run(ori[idx], acc[idx], j)
@@ -262,10 +262,8 @@ class OnlineStream:
             trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], root_joints)
             if self.blend is not None:  # as Engine.solve: the blended pose's planted foot stays put
                 tm = self.translation
-                trans = trans + root_motion.plant_offset(self.last_contact, self.last_joints, root_joints,
-                                                         tm.low, tm.high, tm.foot_weight)[0]
-                if self.tracker.floor:
-                    trans[1] = max(trans[1], float(root_motion.floor_height(self.last_joints[None])[0]))
+                trans = root_motion.planted(trans, self.last_contact, self.last_joints, root_joints, tm.low,
+                                            tm.high, tm.foot_weight, self.tracker.floor)
             self.last_trans = trans
         return pose_t
 

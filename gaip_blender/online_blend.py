@@ -15,23 +15,12 @@ more than offline output (docs/references.md#online-protocol). At a take's start
 import numpy as np
 
 from . import online_protocol as op
+from .rotations import gram_schmidt
 
 WEIGHTS = np.arange(op.FUTURE, 0, -1, dtype=np.float64)  # (5, 4, 3, 2, 1) for j = 0 .. FUTURE - 1
 SPAN = len(WEIGHTS)
-
-
-_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
-
-
-def gram_schmidt(m):
-    """(..., 3, 3) near-rotations -> rotations: columns b1 = a1/|a1|, b2 = a2 without its b1 part, b1 x b2."""
-    flat = m.reshape(-1, 3, 3)
-    a1, a2 = flat[:, :, 0], flat[:, :, 1]
-    b1 = a1 / np.sqrt((a1 * a1).sum(axis=1, keepdims=True))
-    a2 = a2 - (b1 * a2).sum(axis=1, keepdims=True) * b1
-    b2 = a2 / np.sqrt((a2 * a2).sum(axis=1, keepdims=True))
-    b3 = b1[:, _NEXT] * b2[:, _AFTER] - b1[:, _AFTER] * b2[:, _NEXT]
-    return np.stack([b1, b2, b3], axis=-1).reshape(m.shape)
+# weight present at frame t once every window holding it has run: frame t has min(t + 1, SPAN) of them
+_WEIGHT_UP_TO = np.cumsum(WEIGHTS)
 
 
 class TakeBlend:
@@ -40,10 +29,9 @@ class TakeBlend:
 
     def __init__(self, num, rotations=("pose",)):
         self.num, self.rotations = int(num), rotations
-        self.total, self.weight = {}, np.zeros(self.num, np.float64)
+        self.total = {}
 
     def add(self, start, windows):
-        n = None
         for name, w in windows.items():
             if w is None:
                 continue
@@ -53,17 +41,13 @@ class TakeBlend:
                 stop = min(start + n + j, self.num)
                 if start + j < stop:
                     total[start + j:stop] += WEIGHTS[j] * w[:stop - start - j, op.OUTPUT_INDEX + j]
-        if n is None:
-            return
-        for j in range(SPAN):
-            stop = min(start + n + j, self.num)
-            if start + j < stop:
-                self.weight[start + j:stop] += WEIGHTS[j]
 
     def result(self, dtype=np.float32):
+        """After every row 0 .. num-1 was added."""
+        weight = _WEIGHT_UP_TO[np.minimum(np.arange(self.num), SPAN - 1)]
         out = {}
         for name, total in self.total.items():
-            mean = total / self.weight.reshape((self.num,) + (1,) * (total.ndim - 1))
+            mean = total / weight.reshape((self.num,) + (1,) * (total.ndim - 1))
             out[name] = (gram_schmidt(mean) if name in self.rotations else mean).astype(dtype)
         return out
 
@@ -82,7 +66,6 @@ class StreamBlend:
     def reset(self):
         self.layout = None  # [(name, shape, offset, size)] fixed by the first add
         self.rows = None  # (SPAN windows, SPAN rows, width): window slot = frame % SPAN
-        self.count = 0  # windows added since the reset
 
     def add(self, frame, windows):
         if self.layout is None:
@@ -95,10 +78,9 @@ class StreamBlend:
         slot = self.rows[frame % SPAN]
         for name, _, at, size in self.layout:
             slot[:, at:at + size] = windows[name][op.OUTPUT_INDEX:op.OUTPUT_INDEX + SPAN].reshape(SPAN, size)
-        self.count += 1
 
     def pop(self, frame, dtype=np.float32):
-        have = min(self.count, SPAN)  # windows read at frame, frame - 1, ..., frame - have + 1
+        have = min(frame + 1, SPAN)  # windows read at frame, frame - 1, ..., frame - have + 1
         j = np.arange(have)
         w = WEIGHTS[:have] / WEIGHTS[:have].sum()
         row = w @ self.rows[(frame - j) % SPAN, j]

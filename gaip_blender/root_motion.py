@@ -84,6 +84,18 @@ def plant_offset(contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DEFA
     return -w[:, None] * (keyed[rows, foot] - fused[rows, foot])
 
 
+def planted(trans, contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DEFAULT_HIGH,
+            foot_weight=DEFAULT_FOOT_WEIGHT, floor=False):
+    """trans (T,3) or (3,) plus plant_offset; with floor=True the height is clamped again, for the keyed
+    pose. The whole take (Engine.solve online) and the live stream (OnlineStream) both go through it."""
+    trans = np.asarray(trans, dtype=np.float64)
+    keyed = np.asarray(keyed_joints, dtype=np.float64).reshape(-1, 24, 3)
+    out = trans.reshape(-1, 3) + plant_offset(contact, keyed, fused_joints, low, high, foot_weight)
+    if floor:
+        out[:, 1] = np.maximum(out[:, 1], floor_height(keyed))
+    return out.reshape(trans.shape)
+
+
 def integrate(velocity, fps, start):
     """Positions (T,3): p[0] = start, p[t] = p[t-1] + velocity[t] / fps."""
     v = np.asarray(velocity, dtype=np.float64).copy()

@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gaip_mocap.gaip_blender.online_blend import WEIGHTS as ONLINE_BLEND_WEIGHTS
+
 from .data import read_manifest
 from .inference_graph import InferenceGraph
 from .onnx_run import ort_session, ort_speed, random_inputs  # noqa: F401 (part of this module's API)
@@ -51,7 +53,7 @@ IO_SPEC = {
                      "a_root) for the five non-root sensors; the pelvis node keeps R_root and "
                      "R_root^T a_root. Feed raw calibrated data; do not normalise outside.",
     "online_protocol": {"past": 20, "future": 5, "window": 26, "output_index": 20,
-                        "blend_weights": [5, 4, 3, 2, 1],
+                        "blend_weights": ONLINE_BLEND_WEIGHTS.tolist(),
                         "blend": "the engine's online output of frame t is the weighted mean of the windows "
                                  "read at t, t-1, ..., t-4 (each holds t at index 20 + j), rotations by "
                                  "Gram-Schmidt; gaip_blender/online_blend.py"},

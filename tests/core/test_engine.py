@@ -166,8 +166,8 @@ def test_online_without_blend_equals_direct_window_evaluation(tiny_model):
 def test_online_blend_is_the_weighted_mean_of_the_windows_holding_the_frame(tiny_model):
     """Frame i = Gram-Schmidt of sum_j w_j * (window read at i - j)[20 + j] / sum_j w_j, w = 5..1, j <= i;
     the stream, the batched take (across a batch boundary) and this direct sum agree."""
-    from gaip_mocap.gaip_blender import online_blend as ob
     from gaip_mocap.gaip_blender import engine as engine_module
+    from gaip_mocap.gaip_blender.rotations import gram_schmidt
 
     eng = Engine(*tiny_model)
     num = 60
@@ -189,7 +189,7 @@ def test_online_blend_is_the_weighted_mean_of_the_windows_holding_the_frame(tiny
             total += w * p[0, op.OUTPUT_INDEX + j]
             jsum += w * jt[0, op.OUTPUT_INDEX + j]
             weight += w
-        want = ob.gram_schmidt(total / weight)
+        want = gram_schmidt(total / weight)
         assert np.abs(streamed[i] - want).max() < 1e-5, i
         assert np.abs(sol.pose[i] - want).max() < 1e-5, i
         assert np.abs(sol.joints[i] - jsum / weight).max() < 1e-5, i
@@ -204,14 +204,13 @@ def test_online_blend_is_the_weighted_mean_of_the_windows_holding_the_frame(tiny
 
 
 def test_gram_schmidt_keeps_rotations_and_repairs_a_mean():
-    from gaip_mocap.gaip_blender import online_blend as ob
-    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, gram_schmidt
 
     rng = np.random.default_rng(3)
     r = axis_angle_to_matrix(rng.normal(size=(50, 3)))
-    assert np.abs(ob.gram_schmidt(r) - r).max() < 1e-12
+    assert np.abs(gram_schmidt(r) - r).max() < 1e-12
     near = axis_angle_to_matrix(rng.normal(size=(50, 3)) * 0.05) @ r
-    mean = ob.gram_schmidt((r + near) / 2)
+    mean = gram_schmidt((r + near) / 2)
     assert np.abs(np.einsum("tki,tkl->til", mean, mean) - np.eye(3)).max() < 1e-12
     # within the two: its angle to each is below their angle to each other
     def angle(a, b):
