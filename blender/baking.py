@@ -62,9 +62,10 @@ def action_fps(solve_fps):
     return float(prefs.fps) if prefs is not None and prefs.fps > 0 else float(solve_fps)
 
 
-def get_engine(model_path=None, threads=1):
+def get_engine(model_path=None, threads=1, smooth=None):
     """The verified engine for model_path (default: the shipped models/gaip.onnx), cached per file
-    state so a re-bake does not re-hash and re-open the model. Raises ModelError."""
+    state and settings so a re-bake does not re-hash and re-open the model. smooth: the output
+    smoothing sigma in frames (None: the engine's default; 0: off). Raises ModelError."""
     from ..gaip_blender.engine import Engine
     from ..gaip_blender.model_card import DEFAULT_MODEL
 
@@ -72,12 +73,13 @@ def get_engine(model_path=None, threads=1):
     try:
         st = path.stat()
         card = path.with_suffix(".json").stat()
-        key = (str(path.resolve()), st.st_mtime_ns, st.st_size, card.st_mtime_ns, int(threads))
+        key = (str(path.resolve()), st.st_mtime_ns, st.st_size, card.st_mtime_ns, int(threads),
+               None if smooth is None else float(smooth))
     except OSError:
         key = None  # let Engine raise its own, helpful error
     if key is not None and key in _ENGINES:
         return _ENGINES[key]
-    engine = Engine(path, threads=threads)
+    engine = Engine(path, threads=threads, smooth=smooth)
     if key is not None:
         _ENGINES.clear()
         _ENGINES[key] = engine

@@ -4,6 +4,7 @@
            [--cache cache/corpus] [--splits val crosslab_select crosslab_report] [--noise none light field]
            [--modes offline online]
            [--jobs 2] [--out runs/model_report] [--json OUT] [--markdown] [--online-blend on|off]
+           [--smooth SIGMA]
 
 Each cell is `python -m gaip_blender evaluate --model M --source <the split's clips> --noise N --mode X
 --json <out>/<label>/<split>_<noise>_<mode>.json`, as a user would run it (`field` calibrates). The
@@ -12,7 +13,9 @@ HDM05), read raw. A split may also be a group of mocap_data.corpus.SPLIT_GROUPS 
 HDM05 actor designs are selected on; "crosslab_report": the others) or a subject id ("hdm05:bk"): its
 cell is the whole split's, and its figures are the mean over that group's sequences (each file's sensor
 seed depends on the file alone, so they equal a run on the group's files). A cell whose JSON is newer
-than its model is reused, so an interrupted report resumes.
+than its model, made with the same --online-blend and --smooth (output smoothing, sigma in frames; default
+the engine's; cells written before it existed are unsmoothed, 0), is reused, so an interrupted report
+resumes. Use a fresh --out for another --smooth: a cell's file name does not carry it.
 Prints one table: a row per cell, a column per model, "SIP / angle / position / jitter".
 """
 import argparse
@@ -24,6 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
+from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
 from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, read_manifest, selected
 from gaip_mocap.mocap_data.metrics import aggregate
 
@@ -56,21 +60,25 @@ def cell_path(out, label, split, noise, mode):
     return Path(out) / label / f"{split}_{noise}_{mode}.json"
 
 
-def reusable(path, model, mode, blend):
-    """A cell newer than its model, and an online one made with the same blend setting (cells written
-    before the blend existed read index 20 alone)."""
+def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA):
+    """A cell newer than its model, made with the same smoothing (cells written before it existed are
+    unsmoothed), and an online one with the same blend setting (cells written before the blend existed
+    read index 20 alone)."""
     if not path.exists() or path.stat().st_mtime <= Path(model).stat().st_mtime:
         return False
-    return mode != "online" or json.loads(path.read_text()).get("online_blend", False) == blend
+    cell = json.loads(path.read_text())
+    if float(cell.get("smooth", 0.0)) != float(smooth):
+        return False
+    return mode != "online" or cell.get("online_blend", False) == blend
 
 
-def run_cell(model, sources, noise, mode, path, blend=True):
-    if reusable(path, model, mode, blend):
+def run_cell(model, sources, noise, mode, path, blend=True, smooth=DEFAULT_SIGMA):
+    if reusable(path, model, mode, blend, smooth):
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "gaip_blender", "evaluate", "--model", str(model), "--noise", noise,
            "--mode", mode, "--json", str(path), "--online-blend", "on" if blend else "off",
-           "--source", *map(str, sources)]
+           "--smooth", repr(float(smooth)), "--source", *map(str, sources)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd[:10])} ... failed ({done.returncode}): {done.stderr[-2000:]}")
@@ -117,6 +125,8 @@ def main(argv=None):
     ap.add_argument("--json", type=Path, help="write every cell's figures as JSON")
     ap.add_argument("--online-blend", choices=("on", "off"), default="on",
                     help="online cells blend the windows holding each frame (on) or read index 20 (off)")
+    ap.add_argument("--smooth", type=float, default=DEFAULT_SIGMA, metavar="SIGMA",
+                    help=f"output smoothing of every cell, sigma in frames (default {DEFAULT_SIGMA:g}; 0: off)")
     args = ap.parse_args(argv)
     models = {}
     for item in args.model:
@@ -132,7 +142,7 @@ def main(argv=None):
     bases = sorted({b for b, _ in groups.values()})
     sources = {b: split_sources(args.cache, b) for b in bases}
     blend = args.online_blend == "on"
-    jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m), blend)
+    jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m), blend, args.smooth)
             for label in models for b in bases for n in args.noise for m in args.modes]
     with ThreadPoolExecutor(args.jobs) as pool:
         for path in pool.map(lambda j: run_cell(*j), jobs):

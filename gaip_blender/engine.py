@@ -13,6 +13,9 @@ Online: the protocol in online_protocol (26-frame window, output at index 20), e
 (`solve_online`, windows batched) or live (`stream()`, one session.run per pushed frame). By default each
 frame's output is the online_blend of the five windows that already hold it (no extra graph call, no extra
 latency); `online_blend=False` reads index 20 alone.
+Output smoothing (gaip_blender.output_smoothing, `smooth` = sigma in frames, default DEFAULT_SIGMA, 0 off):
+a short Gaussian over time on the pose and joints handed out, centred offline; online its future taps
+come from the newest window, so it adds no latency either.
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.
 Root translation: when the model card names a translation graph (gaip_blender.translation), each pose
 window's `joints` go through it in the same windows (offline the same chunks, online the same 26-frame
@@ -25,6 +28,7 @@ import numpy as np
 
 from . import online_protocol as op
 from .online_blend import StreamBlend, TakeBlend
+from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_take
 from . import root_motion
 from .errors import InputError
 from .model_card import DEFAULT_MODEL, default_card_path, verify_model
@@ -64,12 +68,14 @@ def chunk_plan(num_frames, chunk, context):
 
 class Engine:
     def __init__(self, model_path=None, card_path=None, threads=1, chunk=None, context=None, batch=None,
-                 translation=True, online_blend=True):
+                 translation=True, online_blend=True, smooth=None):
         """translation: True = the translation graph the card names (none named: in place, see
         translation_note), False = none, or the path of a translation .onnx to use instead.
         online_blend: online output = the blend of the windows holding a frame (online_blend), else the
-        window read at index 20 alone."""
+        window read at index 20 alone. smooth: output smoothing sigma in frames (None: DEFAULT_SIGMA;
+        0: off, the network's own output)."""
         self.online_blend = bool(online_blend)
+        self.smooth = DEFAULT_SIGMA if smooth is None else check_sigma(smooth)
         self.card, self.session = verify_model(model_path, card_path, threads)
         tuning = self.card.get("inference") or {}
         self.chunk = int(chunk or tuning.get("chunk", DEFAULT_CHUNK))
@@ -104,13 +110,16 @@ class Engine:
         if mode == "offline":
             pose, joints, contact, velocity = self._offline(ori, acc, tm)
             root_joints = joints
+            if self.smooth:
+                out = smooth_take({"pose": pose, "joints": joints}, self.smooth)
+                pose, joints = out["pose"], out["joints"]
         else:
             pose, joints, contact, velocity, root_joints = self._online(ori, acc, tm)
         trans = None
         if tm is not None:
             trans = root_motion.take_translation(contact, velocity, root_joints, self.fps, floor, tm.low, tm.high,
                                                  tm.foot_weight)
-            if joints is not root_joints:  # the blended pose is keyed: plant its feet (root_motion.plant_offset)
+            if joints is not root_joints:  # a blended or smoothed pose is keyed: plant its feet (plant_offset)
                 trans = root_motion.planted(trans, contact, joints, root_joints, tm.low, tm.high, tm.foot_weight,
                                             floor)
         return Solution(pose, joints, filled, trans, contact)
@@ -180,6 +189,7 @@ class Engine:
         on them: docs/results.md, "The online blend")."""
         num = ori.shape[0]
         blend = TakeBlend(num) if self.online_blend else None
+        smooth = TakeSmooth(num, self.smooth) if self.smooth else None
         pose, joints = self._alloc(num)   # with the blend, pose comes from it (joints stay for the root)
         contact, velocity = self._alloc_translation(num, tm)
         for start in range(0, num, ONLINE_BATCH):
@@ -192,14 +202,23 @@ class Engine:
                 pose[start:stop] = p[:, op.OUTPUT_INDEX]
             else:
                 blend.add(start, {"pose": p, "joints": j})
+            if smooth is not None:
+                smooth.add(start, {"pose": p, "joints": j})
             if tm is not None:
                 c, v = tm.run(ori[idx], acc[idx], j)
                 contact[start:stop] = c[:, op.OUTPUT_INDEX]
                 velocity[start:stop] = v[:, op.OUTPUT_INDEX]
-        if blend is None:
+        handed = {"pose": pose, "joints": joints} if blend is None else blend.result(np.float64)
+        if smooth is not None:
+            handed = smooth.result(handed)
+        elif blend is None:
             return pose, joints, contact, velocity, joints
-        out = blend.result()
-        return out["pose"], out.get("joints"), contact, velocity, joints
+        return (handed["pose"].astype(np.float32, copy=False), _as32(handed.get("joints")), contact, velocity,
+                joints)
+
+
+def _as32(x):
+    return None if x is None else x.astype(np.float32, copy=False)
 
 
 class OnlineStream:
@@ -217,6 +236,7 @@ class OnlineStream:
                                                                        tm.foot_weight)
         self.holder = SampleHolder()
         self.blend = StreamBlend() if engine.online_blend else None
+        self.smooth = StreamSmooth(engine.smooth) if engine.smooth else None
         w = op.WINDOW
         self._ori = np.zeros((1, 2 * w, 6, 3, 3), np.float32)
         self._acc = np.zeros((1, 2 * w, 6, 3), np.float32)
@@ -256,11 +276,15 @@ class OnlineStream:
             pose_t, self.last_joints = out["pose"], out.get("joints")
         else:
             pose_t, self.last_joints = pose[0, op.OUTPUT_INDEX], root_joints
+        if self.smooth is not None:
+            out = self.smooth.push(frame, {"pose": pose_t, "joints": self.last_joints},
+                                   {"pose": pose[0], "joints": None if joints is None else joints[0]})
+            pose_t, self.last_joints = out["pose"], out["joints"]
         if self.tracker is not None:
             c, v = self.translation.run(ori, acc, joints)
             self.last_contact = c[0, op.OUTPUT_INDEX]
             trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], root_joints)
-            if self.blend is not None:  # as Engine.solve: the blended pose's planted foot stays put
+            if self.last_joints is not root_joints:  # as Engine.solve: the keyed pose's planted foot stays put
                 tm = self.translation
                 trans = root_motion.planted(trans, self.last_contact, self.last_joints, root_joints, tm.low,
                                             tm.high, tm.foot_weight, self.tracker.floor)

@@ -2,14 +2,16 @@
 
     python -m models.translation_eval [--pose models/gaip.onnx] [--translation models/translation.onnx]
            [--cache cache/corpus] [--splits val,holdout,crosslab] [--noise none|light|realistic|...]
-           [--json OUT] [--markdown]
+           [--json OUT] [--markdown] [--smooth SIGMA]
 
 Splits: val and crosslab of the corpus, and holdout = the train clips models/translation_data.py keeps
 out of translation training (the pose model trained on them). Each clip is solved by
 gaip_blender.engine (offline and online) and scored by mocap_data.translation_metrics against its
 ground truth, beside the two baselines (in place; the pelvis sensor's acceleration integrated twice),
 overall and per activity (mocap_data.activity). --noise re-synthesises the IMUs from the clip's motion
-with mocap_data.imu_realism (seeded per clip) instead of the cache's clean ones.
+with mocap_data.imu_realism (seeded per clip) instead of the cache's clean ones. --smooth: the engine's
+output smoothing, sigma in frames (default the engine's; 0: off); the keyed joints, and so the foot
+skating, are the smoothed ones, as in a bake.
 """
 import argparse
 import json
@@ -74,10 +76,10 @@ def summarise(per_clip):
 
 
 def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("offline", "online"),
-                   realism=None, per_clip=None):
+                   realism=None, per_clip=None, smooth=None):
     """{split: {"offline": summary, "online": summary}}; per_clip (a list) collects every clip's row."""
     from gaip_mocap.gaip_blender.engine import Engine
-    engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True)
+    engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True, smooth=smooth)
     if engine.translation is None:
         raise SystemExit(f"{pose_onnx}: {engine.translation_note}")
     res = {}
@@ -123,14 +125,20 @@ def main(argv=None):
     ap.add_argument("--noise", default="none")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--smooth", type=float, default=None, metavar="SIGMA",
+                    help="output smoothing, sigma in frames (default: the engine's; 0: off)")
     args = ap.parse_args(argv)
+    if args.smooth is None:
+        from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
+        args.smooth = DEFAULT_SIGMA
     rows = []
     res = evaluate_cache(args.pose, args.translation, args.cache, args.splits.split(","), args.modes.split(","),
-                         Realism.parse(args.noise), rows)
+                         Realism.parse(args.noise), rows, args.smooth)
     print(markdown(res))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"noise": args.noise, "summary": res, "per_clip": rows}, indent=1))
+        args.json.write_text(json.dumps({"noise": args.noise, "smooth": args.smooth, "summary": res,
+                                         "per_clip": rows}, indent=1))
         print(f"wrote {args.json}")
     return 0
 

@@ -52,7 +52,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     graph, _ = load_checkpoint(args.checkpoint)
-    engine = Engine(args.pose_model, translation=False)
+    engine = Engine(args.pose_model, translation=False, smooth=0)  # the joints the fusion gets at run time
     clips = [prepare(c, engine) for c in read_cache(args.cache, "train")
              if not is_holdout(c) and activity_of(c.get("file", "")) in LOCOMOTION]
     results = grid(graph.net, clips, [float(w) for w in args.weights.split(",")])

@@ -8,6 +8,7 @@ from bpy_extras.io_utils import ImportHelper
 
 from ..gaip_blender.errors import GaipError
 from ..gaip_blender.importers import formats
+from ..gaip_blender.output_smoothing import DEFAULT_SIGMA
 from ..blender import baking
 from ..blender.armature import SCHEME_ITEMS, select_only
 
@@ -42,7 +43,7 @@ def armature_target_items(self, context):
 def run_bake(op, context, paths, bvh_dir=None):
     """Shared by the import and batch operators: bake, progress, report. Returns the operator set."""
     try:
-        engine = baking.get_engine(baking.preferred_model(op.model_path))
+        engine = baking.get_engine(baking.preferred_model(op.model_path), smooth=op.smoothing)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
@@ -92,6 +93,9 @@ class BakeSettings:
     floor: bpy.props.BoolProperty(name="Keep feet above the floor", default=False,
                                   description="Never let a foot sink below the rest pose's floor "
                                               "(off: heights come from the estimate alone)")
+    smoothing: bpy.props.FloatProperty(name="Smoothing", default=DEFAULT_SIGMA, min=0.0, max=5.0, step=25,
+                                       description="Gaussian over time on the solved pose, sigma in frames "
+                                                   "(0: the network's raw output)")
 
     def draw_settings(self, layout):
         layout.prop(self, "mode", expand=False)
@@ -99,6 +103,7 @@ class BakeSettings:
         if self.target == NEW_ITEM[0]:
             layout.prop(self, "scheme")
         layout.prop(self, "model_path")
+        layout.prop(self, "smoothing")
         layout.prop(self, "translation")
         if self.translation == 'ON':
             layout.prop(self, "floor")

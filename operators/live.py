@@ -17,6 +17,7 @@ import bpy
 from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.skeleton import IMU_NAMES
 from ..gaip_blender.importers import formats
+from ..gaip_blender.output_smoothing import DEFAULT_SIGMA
 from ..gaip_blender.takefile import EXTENSION
 from ..blender import baking, live_runtime, live_tick
 from .bake import TRANSLATION_ITEMS
@@ -65,6 +66,10 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
     floor: bpy.props.BoolProperty(name="Keep feet above the floor", default=False,
                                   description="Never let a foot sink below the rest pose's floor (applies from "
                                               "the next connect and to re-solves)")
+    smoothing: bpy.props.FloatProperty(name="Smoothing", default=DEFAULT_SIGMA, min=0.0, max=5.0, step=25,
+                                       description="Gaussian over time on the live pose and the re-solves, sigma "
+                                       "in frames (0: the network's raw output; no added latency; applies from the "
+                                       "next connect)")
     takes_dir: bpy.props.StringProperty(name="Takes folder", subtype='DIR_PATH',
                                         description="Where takes are written (empty: the preferences' take folder, "
                                         "else gaip_takes beside the .blend, or in Blender's user data folder "
@@ -138,7 +143,7 @@ class GAIP_OT_live_connect(bpy.types.Operator):
             return {'CANCELLED'}
         engine = None
         try:
-            engine = baking.get_engine(baking.preferred_model(s.model_path))
+            engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing)
         except GaipError as exc:
             self.report({'WARNING'}, f"live preview is off (recording still works): {exc}")
         sess = LiveSession(specs, engine=engine)
@@ -389,7 +394,7 @@ def rebake(op, context, mode):
         return {'CANCELLED'}
     s = settings(context)
     try:
-        engine = baking.get_engine(baking.preferred_model(s.model_path))
+        engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}

@@ -76,6 +76,7 @@ class GAIP_PT_live(bpy.types.Panel):
         col.prop(s, "ports")
         col.prop(s, "model_path")
         layout.prop(s, "target")
+        layout.prop(s, "smoothing")
         row = layout.row(align=True)
         row.prop(s, "translation", text="Root")
         if s.translation == 'ON':

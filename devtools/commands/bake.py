@@ -2,7 +2,7 @@
 
   python -m gaip_blender bake INPUT... --out takes.blend [--mode online|offline] [--armature NAME|new]
          [--bvh-dir DIR] [--fbx-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
-         [--translation on|off|inplace] [--floor]
+         [--translation on|off|inplace] [--floor] [--smooth SIGMA]
 
 INPUT: IMU files (.gtake, DIP-IMU .pkl, Xsens .mvnx, .csv) or folders searched for them. Each file
 becomes one Action named after it (its file name without extension) on one armature: `new` (default)
@@ -16,7 +16,8 @@ turns through a lock file beside it (<out>.lock), and each keeps the Actions oth
 meanwhile (blender/blend_file.py). --translation (default on): on = the root moves through the scene
 (estimated by the model's translation graph; a model without one bakes in place and says so once),
 inplace = the root's location keyed at its rest position, off = no location keys. --floor keeps the
-feet at or above the rest pose's floor (off by default: heights come from the estimate).
+feet at or above the rest pose's floor (off by default: heights come from the estimate). --smooth sets
+the output smoothing (a Gaussian of SIGMA frames over time on the pose; 0: the network's raw output).
 """
 import sys
 import time
@@ -25,6 +26,8 @@ from pathlib import Path
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.importers import formats
 from gaip_mocap.gaip_blender.root_motion import KEY_MODES
+
+from .smooth_option import add_smooth_argument
 
 
 def add_arguments(parser):
@@ -45,6 +48,7 @@ def add_arguments(parser):
                         help="root location keys: on = estimated (default), inplace = held at rest, off = none")
     parser.add_argument("--floor", action="store_true",
                         help="keep the feet at or above the floor (default: heights from the estimate)")
+    add_smooth_argument(parser)
     parser.add_argument("--lock-timeout", type=float, default=120.0, metavar="SECONDS",
                         help="how long to wait for other writers of --out (default 120); after that the baked "
                              "takes are saved beside it and the run fails, naming that file")
@@ -100,7 +104,7 @@ def run(args):
         synced = blend_file.open_blend(args.out, lock_timeout)
         if args.out.is_file():
             print(f"opened {args.out} (adding to it)")
-        engine = baking.get_engine(args.model, threads=args.threads)
+        engine = baking.get_engine(args.model, threads=args.threads, smooth=getattr(args, "smooth", None))
         scene = bpy.context.scene
         target = baking.NEW if args.armature == "new" else args.armature
         n = len(paths)

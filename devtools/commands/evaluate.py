@@ -3,6 +3,7 @@
   python -m gaip_blender evaluate --model MODEL.onnx --source PATH... [--skeleton-map JSON]
          [--mode offline|online] [--noise SPEC] [--seed N] [--json OUT] [--smpl-model SMPL.npz]
          [--calibrate | --no-calibrate] [--tpose-deg D] [--hold-deg D] [--online-blend on|off]
+         [--smooth SIGMA]
 
 --calibrate puts the live calibration in the loop (mocap sources only): the hold and T-pose the wizard
 asks for are synthesised with the take's own sensors (same seed: same mounting offsets, bias and site
@@ -20,7 +21,9 @@ key=value,... as for `synth`), or an IMU file with ground truth (a .gtake writte
 graph; online uses the exact live protocol (20 past + current + 5 future frames, output at index 20;
 gaip_blender.online_protocol), with each frame blended over the five windows that hold it as the live
 stream does (gaip_blender.online_blend; --online-blend off reads index 20 alone, the paper's protocol;
-the JSON says which under "online_blend"). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
+the JSON says which under "online_blend"). --smooth is the engine's output smoothing
+(gaip_blender.output_smoothing: a Gaussian of SIGMA frames over time, no added latency online; default
+the engine's, 0 scores the network's raw output; the JSON records it under "smooth"). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
 100 m/s^3; mesh error only with --smpl-model, your own SMPL .npz, else null). Per-sequence means, then the mean
 and std over sequences. A file that fails is reported and skipped; the exit status is then 1.
 Root translation (devtools/translation_report.py, mocap_data.translation_metrics): root_err_cm,
@@ -36,6 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from gaip_mocap.gaip_blender.errors import GaipError, InputError, ModelError
+
+from .smooth_option import add_smooth_argument
 
 IMU_GT_SUFFIXES = (".gtake", ".pkl")
 
@@ -56,6 +61,7 @@ def add_arguments(parser):
     parser.add_argument("--online-blend", choices=("on", "off"), default="on",
                         help="online mode: blend the windows that hold each frame (on, what the live stream "
                              "does) or read index 20 alone (off, the paper's protocol)")
+    add_smooth_argument(parser)
     parser.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
                         help="synthesise a calibration session and calibrate the take's raw readings before "
                              "scoring (default: on for --noise field, else off)")
@@ -222,7 +228,8 @@ def run(args):
         from gaip_mocap.mocap_data.calibration_synth import session_from
         session_from(args.tpose_deg, args.hold_deg)   # checked before any work
     engine = Engine(args.model, args.card, threads=args.threads,
-                    online_blend=getattr(args, "online_blend", "on") == "on")  # verified before any work
+                    online_blend=getattr(args, "online_blend", "on") == "on",
+                    smooth=getattr(args, "smooth", None))  # verified before any work
     items = collect(args.source)
     per_seq, failures = evaluate(engine, items, args, realism)
     if not per_seq:
@@ -231,6 +238,7 @@ def run(args):
     result = add_to_result(result_json(args.model, args.mode, per_seq), per_seq, engine)
     if args.mode == "online":
         result["online_blend"] = engine.online_blend
+    result["smooth"] = engine.smooth
     if args.calibrate:
         from gaip_mocap.mocap_data.calibration_synth import aggregate as aggregate_calibration
         result["calibration"] = {"noise": realism.as_dict(), "seed": args.seed,

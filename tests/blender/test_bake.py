@@ -103,6 +103,23 @@ def test_online_and_offline_differ_and_rebaking_replaces_the_action(empty_scene,
     del first
 
 
+@pytest.mark.parametrize("mode", ["OFFLINE", "ONLINE"])
+def test_the_smoothing_setting_reaches_the_keys(empty_scene, takes, model, mode):
+    """Bake > Smoothing: 0 keys the network's raw output, the default the smoothed one (both checked
+    bone by bone and joint by joint against the engine with that setting)."""
+    _, (walk, _), _ = takes
+    solve = ext.gaip_blender.take_solve.solve_take
+    raw = solve(walk, ext.blender.baking.get_engine(model, smooth=0), mode.lower())
+    smoothed = expected_solution(model, walk, mode.lower())
+    assert np.abs(raw.pose - smoothed.pose).max() > 1e-3  # the checks below can tell the two apart
+    assert bpy.ops.gaip.import_imu_take(filepath=str(walk), mode=mode, target='__NEW__', model_path=model,
+                                        smoothing=0.0) == {'FINISHED'}
+    obj = bpy.context.view_layer.objects.active
+    check_against_engine(obj, raw, [0, 2, 75, 149])
+    assert bake(walk, model, mode, target=obj.name) == {'FINISHED'}  # the default: smoothed
+    check_against_engine(obj, smoothed, [0, 2, 75, 149])
+
+
 def test_a_bad_file_changes_nothing(empty_scene, takes, model, tmp_path):
     _, (walk, _), _ = takes
     assert bake(walk, model) == {'FINISHED'}

@@ -47,8 +47,9 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
     assert rc == 0
     res = json.loads(out.read_text())
     assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence", "baselines",
-                        "translation"}
+                        "translation", "smooth"}
     assert res["mode"] == "offline" and res["sequences"] == 2 and res["frames"] == 160
+    assert res["smooth"] == Engine(*tiny_model).smooth > 0
     assert set(res["metrics"]) == {"sip_deg", "ang_deg", "pos_cm", "jitter", "mesh_cm", "root_err_cm", "drift_pct",
                                    "foot_skate_cm_s"}
     assert res["metrics"]["mesh_cm"] is None
@@ -62,6 +63,22 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
         assert res["metrics"][key]["std"] == pytest.approx(np.std(vals))
     table = capsys.readouterr().out
     assert "SIP err (deg)" in table and "mean ± std" in table and "n/a" in table
+
+
+def test_smooth_zero_scores_the_raw_output_and_is_recorded(tmp_path, tiny_model):  # noqa: F811
+    a = write_gt_take(tmp_path / "a.gtake", 90, 1)
+    out = {s: tmp_path / f"s{s}.json" for s in ("0", "2.5")}
+    for s, path in out.items():
+        assert main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "a.gtake"),
+                     "--smooth", s, "--json", str(path)]) == 0
+    res = {s: json.loads(p.read_text()) for s, p in out.items()}
+    assert res["0"]["smooth"] == 0.0 and res["2.5"]["smooth"] == 2.5
+    for s, sigma in (("0", 0), ("2.5", 2.5)):
+        want = sequence_metrics(Engine(*tiny_model, smooth=sigma).solve_offline(a[0], a[1]), a[2])
+        assert res[s]["per_sequence"][0]["jitter"] == pytest.approx(want["jitter"], rel=1e-5)
+    assert res["2.5"]["metrics"]["jitter"]["mean"] < 0.5 * res["0"]["metrics"]["jitter"]["mean"]
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--model", str(tiny_model[0]), "--source", str(a), "--smooth", "-1"])
 
 
 def test_mesh_error_with_a_user_smpl_model(tmp_path, tiny_model):  # noqa: F811

@@ -48,21 +48,28 @@ def test_groups_map_onto_the_split_cell_and_average_their_own_sequences(cache, t
         MR.split_sources(cache, "hdm05:nobody")
 
 
-def test_a_cell_is_reused_only_when_newer_than_its_model_and_made_with_the_same_online_blend(tmp_path):
+def test_a_cell_is_reused_only_when_newer_than_its_model_and_made_with_the_same_blend_and_smoothing(tmp_path):
     import os
 
     model = tmp_path / "m.onnx"
     model.write_bytes(b"x")
     path = tmp_path / "val_none_online.json"
-    path.write_text(json.dumps({"mode": "online", "online_blend": True}))
+    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": 1.5}))
     os.utime(model, (1000, 1000))
+    assert MR.reusable(path, model, "online", True, 1.5)
+    assert not MR.reusable(path, model, "online", False, 1.5)
+    assert not MR.reusable(path, model, "online", True, 0.0)      # another smoothing: recomputed
+    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": MR.DEFAULT_SIGMA + 1}))
+    assert not MR.reusable(path, model, "online", True)           # the default is the engine's
+    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": MR.DEFAULT_SIGMA}))
     assert MR.reusable(path, model, "online", True)
-    assert not MR.reusable(path, model, "online", False)
-    path.write_text(json.dumps({"mode": "online"}))  # written before the blend: index 20 alone
-    assert MR.reusable(path, model, "online", False) and not MR.reusable(path, model, "online", True)
+    path.write_text(json.dumps({"mode": "online"}))  # written before the blend and smoothing: index 20, raw
+    assert MR.reusable(path, model, "online", False, 0.0) and not MR.reusable(path, model, "online", True, 0.0)
+    assert not MR.reusable(path, model, "online", False, 1.5)
     off = tmp_path / "val_none_offline.json"
     off.write_text(json.dumps({"mode": "offline"}))
-    assert MR.reusable(off, model, "offline", True) and MR.reusable(off, model, "offline", False)
+    assert MR.reusable(off, model, "offline", True, 0.0) and MR.reusable(off, model, "offline", False, 0.0)
+    assert not MR.reusable(off, model, "offline", True, 1.5)
     os.utime(model, None)  # the model is newer than its cells: everything is recomputed
     os.utime(off, (1000, 1000))
-    assert not MR.reusable(off, model, "offline", True)
+    assert not MR.reusable(off, model, "offline", True, 0.0)

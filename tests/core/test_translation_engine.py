@@ -33,14 +33,25 @@ def test_the_pose_card_names_its_translation_graph(tiny_pair):  # noqa: F811
     assert Engine(pose, card, translation=False).translation is None
 
 
-def test_offline_translation_is_fused_from_the_graph_outputs(tiny_pair):  # noqa: F811
-    engine = Engine(*tiny_pair[:2])
+@pytest.mark.parametrize("smooth", [0, 1.5])
+def test_offline_translation_is_fused_from_the_graph_outputs(tiny_pair, smooth):  # noqa: F811
+    """The fusion runs on the graph's own joints; a smoothed pose that is keyed gets its supporting foot
+    planted where the fused foot stood (root_motion.planted)."""
+    engine = Engine(*tiny_pair[:2], smooth=smooth)
     ori, acc = random_take(200, 2)
     sol = engine.solve(ori, acc)
+    graph_joints = Engine(*tiny_pair[:2], smooth=0).solve(ori, acc, translation=False).joints
     assert sol.trans.shape == (200, 3) and sol.contact.shape == (200, 2)
     assert ((sol.contact >= 0) & (sol.contact <= 1)).all()
-    c, v = engine.translation.run(ori[None].astype(np.float32), acc[None].astype(np.float32), sol.joints[None])
-    expect = root_motion.take_translation(c[0], v[0], sol.joints, engine.fps)
+    tm = engine.translation
+    c, v = tm.run(ori[None].astype(np.float32), acc[None].astype(np.float32), graph_joints[None])
+    expect = root_motion.take_translation(c[0], v[0], graph_joints, engine.fps, False, tm.low, tm.high,
+                                          tm.foot_weight)
+    if smooth:
+        assert np.abs(sol.joints - graph_joints).max() > 1e-3
+        expect = root_motion.planted(expect, c[0], sol.joints, graph_joints, tm.low, tm.high, tm.foot_weight)
+    else:
+        assert np.abs(sol.joints - graph_joints).max() == 0
     np.testing.assert_allclose(sol.trans, expect, atol=1e-5)
     assert np.abs(np.diff(sol.trans, axis=0)).max() > 0          # it moves
 

@@ -1,0 +1,148 @@
+"""Output smoothing: a short Gaussian over time on the pose and joints the engine hands out.
+
+Most of the estimate's jitter is frame-to-frame noise: sensor noise passed through the network, and
+online the disagreement between consecutive windows. It sits high in the spectrum (10-30 Hz at 60 fps),
+where body motion has little power, and the jitter metric (third differences) weighs exactly that band.
+A Gaussian of `sigma` frames removes it (docs/results.md, "Output smoothing"). The taps reach
+r = min(ceil(3 sigma), FUTURE) frames to each side; sigma 0 turns smoothing off.
+
+- Offline (a whole take): centred on frame t, zero phase. At the take's ends the taps that fall
+  outside are left out and the rest renormalised.
+- Online: frame t is handed out when frame t + FUTURE arrives. Its past taps t - r .. t - 1 are the
+  outputs already handed out (before smoothing), its own tap is what frame t would be handed out as
+  (the online blend's, or index PAST alone), and its future taps t + 1 .. t + r come from the newest
+  window, the one read at t, which holds those frames at indices PAST + 1 .. PAST + r with fewer frames
+  after them. This costs no graph call and no latency. At a take's start, missing past taps are
+  renormalised away.
+
+Rotations are averaged as matrices and brought back to rotations by Gram-Schmidt, as the online blend
+does. Joint positions are averaged as they are.
+"""
+import math
+
+import numpy as np
+
+from . import online_protocol as op
+from .rotations import gram_schmidt
+
+DEFAULT_SIGMA = 1.5  # frames at the model's rate (25 ms at 60 fps), chosen on validation
+
+
+def check_sigma(sigma):
+    sigma = float(sigma)
+    if not math.isfinite(sigma) or sigma < 0:
+        raise ValueError(f"smoothing sigma must be a number of frames >= 0, not {sigma!r}")
+    return sigma
+
+
+def taps(sigma):
+    """(r, weights (2r + 1,)) for offsets -r .. r, unnormalised; sigma 0 gives (0, [1])."""
+    sigma = check_sigma(sigma)
+    if sigma == 0:
+        return 0, np.ones(1)
+    r = min(int(math.ceil(3 * sigma)), op.FUTURE)
+    k = np.arange(-r, r + 1, dtype=np.float64)
+    return r, np.exp(-0.5 * (k / sigma) ** 2)
+
+
+def _finish(name, mean, rotations, dtype):
+    return (gram_schmidt(mean) if name in rotations else mean).astype(dtype)
+
+
+def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
+    """Offline: name -> (T, ...) arrays (None is passed through) -> the same, smoothed, centred."""
+    r, w = taps(sigma)
+    out = {}
+    for name, x in values.items():
+        if x is None or r == 0:
+            out[name] = x
+            continue
+        x = np.asarray(x, dtype=np.float64)
+        num = len(x)
+        total = np.zeros_like(x)
+        weight = np.zeros(num)
+        for i, k in enumerate(range(-r, r + 1)):
+            lo, hi = max(0, -k), min(num, num - k)  # frames t whose neighbour t + k exists
+            if lo < hi:
+                total[lo:hi] += w[i] * x[lo + k:hi + k]
+                weight[lo:hi] += w[i]
+        out[name] = _finish(name, total / weight.reshape((num,) + (1,) * (x.ndim - 1)), rotations, dtype)
+    return out
+
+
+class TakeSmooth:
+    """Online over a whole take: add(start, name -> (n, WINDOW, ...)) for the windows read at frames
+    start .. start + n - 1 (their future taps are summed at once), then result(name -> (T, ...) handed-out
+    outputs)."""
+
+    def __init__(self, num, sigma, rotations=("pose",)):
+        self.num, self.rotations = int(num), rotations
+        self.r, self.w = taps(sigma)
+        self.ahead = {}
+
+    def add(self, start, windows):
+        for name, x in windows.items():
+            if x is None or self.r == 0:
+                continue
+            n = x.shape[0]
+            ahead = self.ahead.setdefault(name, np.zeros((self.num,) + x.shape[2:], np.float64))
+            rows = x[:, op.OUTPUT_INDEX + 1:op.OUTPUT_INDEX + 1 + self.r]             # (n, r, ...)
+            ahead[start:start + n] += np.tensordot(self.w[self.r + 1:], rows, axes=([0], [1]))
+
+    def result(self, handed, dtype=np.float32):
+        if self.r == 0:
+            return dict(handed)
+        r, w = self.r, self.w
+        future = w[r + 1:].sum()
+        out = {}
+        for name, x in handed.items():
+            if x is None:
+                out[name] = x
+                continue
+            x = np.asarray(x, dtype=np.float64)
+            total = self.ahead[name].copy()
+            weight = np.full(self.num, future)
+            for i, k in enumerate(range(-r, 1)):       # past taps and the frame's own
+                lo = -k
+                if lo < self.num:
+                    total[lo:] += w[i] * x[:self.num - lo]
+                    weight[lo:] += w[i]
+            out[name] = _finish(name, total / weight.reshape((self.num,) + (1,) * (x.ndim - 1)),
+                                self.rotations, dtype)
+        return out
+
+
+class StreamSmooth:
+    """Live: push(frame, name -> (...) what frame would be handed out as, name -> (WINDOW, ...) the window
+    read at frame) -> name -> smoothed (...). Frames in order from 0; keeps the last r handed-out rows."""
+
+    def __init__(self, sigma, rotations=("pose",)):
+        self.rotations = rotations
+        self.r, self.w = taps(sigma)
+        self.reset()
+
+    def reset(self):
+        self.past = []  # the last r handed-out outputs (dicts), oldest first
+
+    def push(self, frame, handed, window, dtype=np.float32):
+        if self.r == 0:
+            return dict(handed)
+        r, w = self.r, self.w
+        if frame == 0:
+            self.reset()
+        past = self.past[-r:]
+        out = {}
+        for name, x in handed.items():
+            if x is None:
+                out[name] = x
+                continue
+            x = np.asarray(x, dtype=np.float64)
+            rows = np.asarray(window[name][op.OUTPUT_INDEX + 1:op.OUTPUT_INDEX + 1 + r], dtype=np.float64)
+            total = w[r] * x + np.tensordot(w[r + 1:], rows, axes=([0], [0]))
+            weight = w[r:].sum()
+            for i, p in enumerate(reversed(past)):     # offsets -1, -2, ...
+                total += w[r - 1 - i] * p[name]
+                weight += w[r - 1 - i]
+            out[name] = _finish(name, total / weight, self.rotations, dtype)
+        self.past = past + [{k: (None if v is None else np.asarray(v, np.float64)) for k, v in handed.items()}]
+        return out
