@@ -49,24 +49,42 @@ def _finish(name, mean, rotations, dtype):
     return (gram_schmidt(mean) if name in rotations else mean).astype(dtype)
 
 
+BLOCK = 2048  # frames per step of smooth_take: its temporaries stay in the CPU's cache
+
+
+def _present_weight(num, r, w):
+    """(num,) sum of the taps of frame t that fall inside the take."""
+    ones = np.zeros(num + 2 * r)
+    ones[r:r + num] = 1.0
+    return sum(w[i] * ones[i:i + num] for i in range(2 * r + 1))
+
+
 def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
-    """Offline: name -> (T, ...) arrays (None is passed through) -> the same, smoothed, centred."""
+    """Offline: name -> (T, ...) arrays (None is passed through) -> the same, smoothed, centred. A
+    rotation's Gram-Schmidt reads only its first two columns, so only those are averaged."""
     r, w = taps(sigma)
+    w32 = w.astype(np.float32)
     out = {}
     for name, x in values.items():
         if x is None or r == 0:
             out[name] = x
             continue
-        x = np.asarray(x, dtype=np.float64)
-        num = len(x)
-        total = np.zeros_like(x)
-        weight = np.zeros(num)
-        for i, k in enumerate(range(-r, r + 1)):
-            lo, hi = max(0, -k), min(num, num - k)  # frames t whose neighbour t + k exists
-            if lo < hi:
-                total[lo:hi] += w[i] * x[lo + k:hi + k]
-                weight[lo:hi] += w[i]
-        out[name] = _finish(name, total / weight.reshape((num,) + (1,) * (x.ndim - 1)), rotations, dtype)
+        x = np.asarray(x)
+        num, rot = len(x), name in rotations
+        src = x[..., :2] if rot else x
+        norm = _present_weight(num, r, w).astype(np.float32).reshape((num,) + (1,) * (src.ndim - 1))
+        res = np.empty(x.shape, dtype)
+        for lo in range(0, num, BLOCK):
+            hi = min(num, lo + BLOCK)
+            a, b = max(0, lo - r), min(num, hi + r)
+            seg = np.zeros((hi - lo + 2 * r,) + src.shape[1:], np.float32)
+            seg[r - (lo - a):r - (lo - a) + (b - a)] = src[a:b]
+            total = w32[0] * seg[:hi - lo]
+            for i in range(1, 2 * r + 1):
+                total += w32[i] * seg[i:i + hi - lo]
+            total /= norm[lo:hi]
+            res[lo:hi] = gram_schmidt(total) if rot else total
+        out[name] = res
     return out
 
 
@@ -114,7 +132,8 @@ class TakeSmooth:
 
 class StreamSmooth:
     """Live: push(frame, name -> (...) what frame would be handed out as, name -> (WINDOW, ...) the window
-    read at frame) -> name -> smoothed (...). Frames in order from 0; keeps the last r handed-out rows."""
+    read at frame) -> name -> smoothed (...). Frames in order from 0. Every output lives side by side in
+    one flat row (as in online_blend.StreamBlend); the last r handed-out rows are kept in a ring."""
 
     def __init__(self, sigma, rotations=("pose",)):
         self.rotations = rotations
@@ -122,27 +141,36 @@ class StreamSmooth:
         self.reset()
 
     def reset(self):
-        self.past = []  # the last r handed-out outputs (dicts), oldest first
+        self.layout = None  # [(name, shape, offset, size)] fixed by the first push
+        self.ring = None    # (r, width): handed-out row of frame f at slot f % r
 
     def push(self, frame, handed, window, dtype=np.float32):
-        if self.r == 0:
-            return dict(handed)
         r, w = self.r, self.w
-        if frame == 0:
-            self.reset()
-        past = self.past[-r:]
-        out = {}
-        for name, x in handed.items():
-            if x is None:
-                out[name] = x
-                continue
-            x = np.asarray(x, dtype=np.float64)
-            rows = np.asarray(window[name][op.OUTPUT_INDEX + 1:op.OUTPUT_INDEX + 1 + r], dtype=np.float64)
-            total = w[r] * x + np.tensordot(w[r + 1:], rows, axes=([0], [0]))
-            weight = w[r:].sum()
-            for i, p in enumerate(reversed(past)):     # offsets -1, -2, ...
-                total += w[r - 1 - i] * p[name]
-                weight += w[r - 1 - i]
-            out[name] = _finish(name, total / weight, self.rotations, dtype)
-        self.past = past + [{k: (None if v is None else np.asarray(v, np.float64)) for k, v in handed.items()}]
+        if r == 0:
+            return dict(handed)
+        if self.layout is None:
+            self.layout, at = [], 0
+            for name, x in handed.items():
+                if x is not None:
+                    size = int(np.prod(np.shape(x)))
+                    self.layout.append((name, np.shape(x), at, size))
+                    at += size
+            self.ring = np.zeros((r, at))
+            self.future = np.zeros((r, at))
+        row = np.empty(self.ring.shape[1])
+        for name, shape, at, size in self.layout:
+            row[at:at + size] = np.reshape(handed[name], size)
+            self.future[:, at:at + size] = window[name][op.OUTPUT_INDEX + 1:op.OUTPUT_INDEX + 1 + r].reshape(r, size)
+        have = min(frame, r)
+        j = np.arange(1, have + 1)                      # past offsets -1 .. -have
+        total = w[r] * row + w[r + 1:] @ self.future
+        weight = w[r:].sum()
+        if have:
+            total += w[r - j] @ self.ring[(frame - j) % r]
+            weight += w[r - j].sum()
+        self.ring[frame % r] = row
+        mean = total / weight
+        out = {name: None for name in handed}
+        for name, shape, at, size in self.layout:
+            out[name] = _finish(name, mean[at:at + size].reshape(shape), self.rotations, dtype)
         return out

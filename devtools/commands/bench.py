@@ -22,6 +22,10 @@ keys_per_s, keys_ref_per_s, bake_10min_s. Root translation: when the model has a
 both graphs and the fusion; the bake keys the root's location too), and the JSON adds translation (1 or
 0), offline_translation_fps (engine.solve with translation, the bake's call), online_pose_only_p99_ms
 (the same stream without translation) and bake_10min_translation (1 when the bake keyed the estimate).
+Output smoothing (gaip_blender.output_smoothing) is on in every figure, as the engine's default; its
+share of a push is measured stream against stream, the engine's against the same engine with smooth=0,
+pushed alternately frame by frame so both see the same machine load: JSON online_smoothed_p50_ms,
+online_smoothed_p99_ms, online_unsmoothed_p50_ms, online_unsmoothed_p99_ms.
 """
 import json
 import tempfile
@@ -165,6 +169,27 @@ def pose_only_p99(engine, frames):
     return float(np.percentile(lat, 99) * 1e3)
 
 
+def smoothing_share(engine, frames):
+    """(smoothed p50, p99, unsmoothed p50, p99) in ms: the engine's stream and the same engine without
+    output smoothing, pushed alternately (the same frames, the same load)."""
+    import copy
+    raw = copy.copy(engine)  # shares the verified sessions; only the setting differs
+    raw.smooth = 0.0
+    ori, acc = motion_frames(frames + 100)
+    streams = [engine.stream(), raw.stream()]
+    for t in range(100):
+        for s in streams:
+            s.push(ori[t], acc[t])
+    lat = np.empty((2, frames))
+    for k in range(frames):
+        for i, s in enumerate(streams[::1 if k % 2 else -1]):  # alternate who goes first
+            t = time.perf_counter()
+            s.push(ori[100 + k], acc[100 + k])
+            lat[i if k % 2 else 1 - i, k] = time.perf_counter() - t
+    ms = 1e3
+    return tuple(float(np.percentile(lat[i], q) * ms) for i in (0, 1) for q in (50, 99))
+
+
 def bench_online(engine, graph, frames, ref_frames):
     import torch
     from gaip_mocap.gaip_blender import online_protocol as op
@@ -266,6 +291,7 @@ def run(args):
         p50, p99, ref50, ref99, cpu99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
         tr_fps = offline_translation_fps(engine, 1800 if quick else 3600, 2 if quick else 3)
         pose_p99 = pose_only_p99(engine, 300 if quick else 3000) if engine.translation is not None else None
+        smooth = smoothing_share(engine, 300 if quick else 3000) if engine.smooth else None
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
         bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
@@ -276,6 +302,10 @@ def run(args):
            "bake_10min_translation": 1.0 if parts.get("translation") == "on" else 0.0}
     if tr_fps is not None:
         res["offline_translation_fps"], res["online_pose_only_p99_ms"] = tr_fps, pose_p99
+    if smooth is not None:
+        for key, v in zip(("online_smoothed_p50_ms", "online_smoothed_p99_ms", "online_unsmoothed_p50_ms",
+                           "online_unsmoothed_p99_ms"), smooth):
+            res[key] = v
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
     if paper is not None:
@@ -289,7 +319,10 @@ def run(args):
         print(f"{'   online with root translation':<34} p99 {p99:.2f} ms = pose + translation graph + fusion "
               f"(pose only: p99 {pose_p99:.2f} ms)")
         print(f"{'   offline with root translation':<34} {tr_fps:>12,.2f} frames/s (engine.solve, as a bake runs it)")
-    else:
+    if smooth is not None:
+        print(f"{'   output smoothing, pushed in turn':<34} p50 {smooth[0]:.2f} / p99 {smooth[1]:.2f} ms smoothed "
+              f"(sigma {engine.smooth:g}), p50 {smooth[2]:.2f} / p99 {smooth[3]:.2f} ms without")
+    if tr_fps is None:
         print(f"   (no translation model: {engine.translation_note})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))
     extrap = " (extrapolated from 1 min, --quick)" if quick else ""
