@@ -14,8 +14,10 @@ Online: the protocol in online_protocol (26-frame window, output at index 20), e
 frame's output is the online_blend of the five windows that already hold it (no extra graph call, no extra
 latency); `online_blend=False` reads index 20 alone.
 Output smoothing (gaip_blender.output_smoothing, `smooth` = sigma in frames, default DEFAULT_SIGMA, 0 off):
-a short Gaussian over time on the pose and joints handed out, centred offline; online its future taps
-come from the newest window, so it adds no latency either.
+a short Gaussian over time on the pose handed out, centred offline; online its future taps come from the
+newest window, so it adds no latency either. Whenever the pose handed out is not the graph's own (blended
+or smoothed), the joints handed out are its forward kinematics (fk.root_relative_joints), so the keyed
+pose and the joints the root is planted with never disagree.
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.
 Root translation: when the model card names a translation graph (gaip_blender.translation), each pose
 window's `joints` go through it in the same windows (offline the same chunks, online the same 26-frame
@@ -31,6 +33,7 @@ from .online_blend import StreamBlend, TakeBlend
 from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_take
 from . import root_motion
 from .errors import InputError
+from .fk import root_relative_joints
 from .model_card import DEFAULT_MODEL, default_card_path, verify_model
 from .sample_fill import SampleHolder, fill_invalid
 from .translation import find_translation
@@ -111,8 +114,8 @@ class Engine:
             pose, joints, contact, velocity = self._offline(ori, acc, tm)
             root_joints = joints
             if self.smooth:
-                out = smooth_take({"pose": pose, "joints": joints}, self.smooth)
-                pose, joints = out["pose"], out["joints"]
+                pose = smooth_take({"pose": pose}, self.smooth)["pose"]
+                joints = _keyed_joints(pose, joints)
         else:
             pose, joints, contact, velocity, root_joints = self._online(ori, acc, tm)
         trans = None
@@ -184,9 +187,9 @@ class Engine:
         return pose, joints, contact, velocity
 
     def _online(self, ori, acc, tm=None):
-        """-> pose, joints (blended unless online_blend is off), contact, velocity and the joints the root
-        fusion runs on: the windows' index-20 outputs, which the blend leaves alone (the root drifts less
-        on them: docs/results.md, "The online blend")."""
+        """-> pose (blended unless online_blend is off, smoothed unless smooth is 0), its joints, contact,
+        velocity and the joints the root fusion runs on: the windows' index-20 outputs, which the blend and
+        the smoothing leave alone (the root drifts less on them: docs/results.md, "The online blend")."""
         num = ori.shape[0]
         blend = TakeBlend(num) if self.online_blend else None
         smooth = TakeSmooth(num, self.smooth) if self.smooth else None
@@ -201,24 +204,25 @@ class Engine:
             if blend is None:
                 pose[start:stop] = p[:, op.OUTPUT_INDEX]
             else:
-                blend.add(start, {"pose": p, "joints": j})
+                blend.add(start, {"pose": p})
             if smooth is not None:
-                smooth.add(start, {"pose": p, "joints": j})
+                smooth.add(start, {"pose": p})
             if tm is not None:
                 c, v = tm.run(ori[idx], acc[idx], j)
                 contact[start:stop] = c[:, op.OUTPUT_INDEX]
                 velocity[start:stop] = v[:, op.OUTPUT_INDEX]
-        handed = {"pose": pose, "joints": joints} if blend is None else blend.result(np.float64)
+        if blend is None and smooth is None:
+            return pose, joints, contact, velocity, joints
+        handed = {"pose": pose} if blend is None else blend.result(np.float64)
         if smooth is not None:
             handed = smooth.result(handed)
-        elif blend is None:
-            return pose, joints, contact, velocity, joints
-        return (handed["pose"].astype(np.float32, copy=False), _as32(handed.get("joints")), contact, velocity,
-                joints)
+        pose = handed["pose"].astype(np.float32, copy=False)
+        return pose, _keyed_joints(pose, joints), contact, velocity, joints
 
 
-def _as32(x):
-    return None if x is None else x.astype(np.float32, copy=False)
+def _keyed_joints(pose, graph_joints):
+    """The joints of a pose that is not the graph's own output (None when the graph has no joints)."""
+    return None if graph_joints is None else root_relative_joints(pose).astype(np.float32)
 
 
 class OnlineStream:
@@ -245,7 +249,7 @@ class OnlineStream:
         self.skipped = 0  # frames dropped before every sensor had been valid once
         self.filled = self.holder.filled  # (6,) sensors held in the last pushed frame
         self.last_frame = None  # index of the frame (counting every push() call) of the last pose returned
-        self.last_joints = None
+        self._keyed = None  # (pose, joints or None until asked) of the last pose returned
         self.last_trans = None  # (3,) root translation of the last pose returned (None without translation)
         self.last_contact = None  # (2,) its foot contact probabilities
         self.flushed_trans = []  # root translations of the poses the last flush() returned
@@ -271,25 +275,36 @@ class OnlineStream:
         pose, joints = self.engine.run_windows(ori, acc)
         root_joints = joints[0, op.OUTPUT_INDEX] if joints is not None else None
         if self.blend is not None:
-            self.blend.add(frame, {"pose": pose[0]} if joints is None else {"pose": pose[0], "joints": joints[0]})
-            out = self.blend.pop(frame)
-            pose_t, self.last_joints = out["pose"], out.get("joints")
+            self.blend.add(frame, {"pose": pose[0]})
+            pose_t = self.blend.pop(frame)["pose"]
         else:
-            pose_t, self.last_joints = pose[0, op.OUTPUT_INDEX], root_joints
+            pose_t = pose[0, op.OUTPUT_INDEX]
         if self.smooth is not None:
-            out = self.smooth.push(frame, {"pose": pose_t, "joints": self.last_joints},
-                                   {"pose": pose[0], "joints": None if joints is None else joints[0]})
-            pose_t, self.last_joints = out["pose"], out["joints"]
+            pose_t = self.smooth.push(frame, {"pose": pose_t}, {"pose": pose[0]})["pose"]
+        own = self.blend is None and self.smooth is None
+        self._keyed = (pose_t, root_joints if own or root_joints is None else None, root_joints is not None)
         if self.tracker is not None:
             c, v = self.translation.run(ori, acc, joints)
             self.last_contact = c[0, op.OUTPUT_INDEX]
             trans = self.tracker.step(self.last_contact, v[0, op.OUTPUT_INDEX], root_joints)
-            if self.last_joints is not root_joints:  # as Engine.solve: the keyed pose's planted foot stays put
+            if not own:  # as Engine.solve: the keyed pose's planted foot stays put
                 tm = self.translation
                 trans = root_motion.planted(trans, self.last_contact, self.last_joints, root_joints, tm.low,
                                             tm.high, tm.foot_weight, self.tracker.floor)
             self.last_trans = trans
         return pose_t
+
+    @property
+    def last_joints(self):
+        """(24,3) root-relative joints of the last pose returned (its forward kinematics when it was
+        blended or smoothed, computed when first asked for), or None."""
+        if self._keyed is None:
+            return None
+        pose, joints, has_joints = self._keyed
+        if joints is None and has_joints:
+            joints = root_relative_joints(pose).astype(np.float32)
+            self._keyed = (pose, joints, has_joints)
+        return joints
 
     def push(self, ori_t, acc_t, valid_t=None):
         """Enter one frame (ori (6,3,3), acc (6,3)); returns the pose (24,3,3) of frame t-5, or None."""

@@ -35,3 +35,42 @@ def global_to_local(global_rots, parents=PARENTS):
         else:
             local[..., j, :, :] = np.swapaxes(global_rots[..., p, :, :], -1, -2) @ global_rots[..., j, :, :]
     return local
+
+
+def _depth_levels(parents=PARENTS):
+    """[(joints, parents)] per depth level below the root, each a slice where the indices run
+    consecutively (SMPL's do, but for one parent list), else an index array."""
+    parents = np.asarray(parents)
+    depth = np.zeros(len(parents), int)
+    for j, p in enumerate(parents):
+        depth[j] = 0 if p < 0 else depth[p] + 1
+
+    def compact(idx):
+        idx = np.asarray(idx)
+        return slice(int(idx[0]), int(idx[-1]) + 1) if (np.diff(idx) == 1).all() else idx
+
+    levels = []
+    for d in range(1, depth.max() + 1):
+        joints = np.flatnonzero(depth == d)
+        levels.append((compact(joints), compact(parents[joints]), joints))
+    return levels
+
+
+_LEVELS = _depth_levels()
+
+
+def root_relative_joints(local_rots, offsets=REST_OFFSETS, parents=PARENTS):
+    """local_rots (...,24,3,3) -> joint positions (...,24,3) relative to the root joint, world-oriented
+    (what the pose graph's `joints` output holds). The tree is walked a depth level at a time, a few
+    numpy calls per level, so one frame costs little (the live path calls it once per frame)."""
+    local_rots = np.asarray(local_rots, dtype=np.float64)
+    offsets = np.asarray(offsets, dtype=np.float64)
+    levels = _LEVELS if parents is PARENTS else _depth_levels(parents)
+    glob = np.empty_like(local_rots)
+    pos = np.zeros(local_rots.shape[:-1])
+    glob[..., 0, :, :] = local_rots[..., 0, :, :]
+    for joints, par, idx in levels:
+        gp = glob[..., par, :, :]
+        glob[..., joints, :, :] = gp @ local_rots[..., joints, :, :]
+        pos[..., joints, :] = pos[..., par, :] + (gp @ offsets[idx, :, None])[..., 0]
+    return pos

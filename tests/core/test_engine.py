@@ -9,7 +9,7 @@ import pytest
 from gaip_mocap.gaip_blender import online_protocol as op
 from gaip_mocap.gaip_blender.engine import Engine, chunk_plan
 from gaip_mocap.gaip_blender.errors import InputError, ModelError
-from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.gaip_blender.fk import forward_kinematics, root_relative_joints
 from gaip_mocap.gaip_blender.rotations import geodesic_angle
 from onnx_fixture import random_take, tiny_model  # noqa: F401 (tiny_model is a fixture)
 
@@ -192,9 +192,12 @@ def test_online_blend_is_the_weighted_mean_of_the_windows_holding_the_frame(tiny
         want = gram_schmidt(total / weight)
         assert np.abs(streamed[i] - want).max() < 1e-5, i
         assert np.abs(sol.pose[i] - want).max() < 1e-5, i
-        assert np.abs(sol.joints[i] - jsum / weight).max() < 1e-5, i
+        # the joints handed out are the blended pose's own (its forward kinematics), close to the blend
+        # of the windows' joints but not the same
+        assert np.abs(sol.joints[i] - root_relative_joints(sol.pose[i])).max() < 1e-5, i
+        assert np.abs(sol.joints[i] - jsum / weight).max() < 0.05, i
         if i in joints:
-            assert np.abs(joints[i] - jsum / weight).max() < 1e-5, i
+            assert np.abs(joints[i] - sol.joints[i]).max() < 1e-5, i
     # frame 0 has one window, so it is that window's output; later frames really are blended
     assert np.abs(sol.pose[0] - plain[0]).max() < 1e-5
     assert np.abs(sol.pose[30] - plain[30]).max() > 1e-4

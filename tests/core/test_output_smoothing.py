@@ -5,6 +5,7 @@ import pytest
 from gaip_mocap.gaip_blender import online_protocol as op
 from gaip_mocap.gaip_blender import output_smoothing as S
 from gaip_mocap.gaip_blender.engine import Engine
+from gaip_mocap.gaip_blender.fk import forward_kinematics, root_relative_joints
 from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, geodesic_angle, gram_schmidt
 from gaip_mocap.mocap_data.metrics import jitter_of_positions
 from onnx_fixture import random_take, tiny_model  # noqa: F401 (tiny_model is a fixture)
@@ -37,9 +38,8 @@ def test_offline_smoothing_is_the_centred_weighted_mean_renormalised_at_the_ends
         ks = [k for k in range(-r, r + 1) if 0 <= t + k < num]
         w = np.array([gauss(k) for k in ks])
         pose = gram_schmidt(sum(wi * raw.pose[t + k].astype(np.float64) for wi, k in zip(w, ks)) / w.sum())
-        joints = sum(wi * raw.joints[t + k].astype(np.float64) for wi, k in zip(w, ks)) / w.sum()
         assert np.abs(sol.pose[t] - pose).max() < 1e-5, t
-        assert np.abs(sol.joints[t] - joints).max() < 1e-5, t
+        assert np.abs(sol.joints[t] - root_relative_joints(pose)).max() < 1e-5, t
     assert np.abs(sol.pose - raw.pose).max() > 1e-3           # it does something
     rtr = np.einsum("tjki,tjkl->tjil", sol.pose.astype(np.float64), sol.pose.astype(np.float64))
     assert np.abs(rtr - np.eye(3)).max() < 1e-5 and np.linalg.det(sol.pose).min() > 0.999
@@ -71,23 +71,43 @@ def test_online_smoothing_uses_handed_out_past_and_the_newest_windows_future(tin
     r, _ = S.taps(SIGMA)
     for t in (0, 1, 4, 15, 16, 17, 31, num - 6, num - 1):
         p, j = _direct(eng, ori, acc, t)
-        total, jsum, weight = np.zeros((24, 3, 3)), np.zeros((24, 3)), 0.0
+        total, weight = np.zeros((24, 3, 3)), 0.0
         for k in range(-r, r + 1):
             if t + k < 0:
                 continue
             w = gauss(k)
-            if k <= 0:
-                total += w * handed.pose[t + k]
-                jsum += w * handed.joints[t + k]
-            else:
-                total += w * p[0, op.OUTPUT_INDEX + k]
-                jsum += w * j[0, op.OUTPUT_INDEX + k]
+            total += w * (handed.pose[t + k] if k <= 0 else p[0, op.OUTPUT_INDEX + k])
             weight += w
         want = gram_schmidt(total / weight)
         assert np.abs(sol.pose[t] - want).max() < 1e-5, t
         assert np.abs(streamed[t] - want).max() < 1e-5, t
-        assert np.abs(sol.joints[t] - jsum / weight).max() < 1e-5, t
+        assert np.abs(sol.joints[t] - root_relative_joints(want)).max() < 1e-5, t
     assert len(streamed) == num
+
+
+@pytest.mark.parametrize("smooth", [0, SIGMA])
+@pytest.mark.parametrize("blend", [False, True])
+def test_the_joints_handed_out_are_always_the_keyed_poses_own(tiny_model, smooth, blend):
+    """Whatever the setting, solve() and the stream hand out joints = forward kinematics of the pose they
+    hand out (the graph's own joints output is that too, to float32)."""
+    eng = Engine(*tiny_model, smooth=smooth, online_blend=blend)
+    ori, acc = random_take(40, seed=9)
+    for mode in ("offline", "online"):
+        sol = eng.solve(ori, acc, mode=mode)
+        assert np.abs(sol.joints - root_relative_joints(sol.pose)).max() < 1e-4, mode
+    stream = eng.stream()
+    for t in range(len(ori)):
+        if stream.push(ori[t], acc[t]) is not None:
+            _, pos = forward_kinematics(sol.pose[stream.last_frame].astype(np.float64))
+            assert np.abs(stream.last_joints - (pos - pos[:1])).max() < 1e-4
+
+
+def test_root_relative_joints_is_forward_kinematics_from_the_root():
+    rng = np.random.default_rng(4)
+    pose = axis_angle_to_matrix(rng.normal(size=(7, 24, 3)))
+    _, pos = forward_kinematics(pose)
+    assert np.abs(root_relative_joints(pose) - (pos - pos[:, :1])).max() < 1e-12
+    assert np.abs(root_relative_joints(pose[3]) - (pos[3] - pos[3, :1])).max() < 1e-12
 
 
 def test_a_constant_pose_is_kept_and_frame_noise_is_cut():
@@ -101,7 +121,7 @@ def test_a_constant_pose_is_kept_and_frame_noise_is_cut():
     const = np.broadcast_to(clean[:1], clean.shape).copy()
     out = S.smooth_take({"pose": const}, SIGMA)["pose"]
     assert np.abs(out - const).max() < 1e-6
-    smoothed = S.smooth_take({"pose": noisy, "joints": noisy[..., 0]}, SIGMA)
+    smoothed = S.smooth_take({"pose": noisy, "joints": noisy[..., 0]}, SIGMA, rotations=("pose",))
     # the 1 Hz motion stays (within a small fraction of its 34 deg amplitude) ...
     assert np.degrees(geodesic_angle(S.smooth_take({"pose": clean}, SIGMA)["pose"][10:-10], clean[10:-10])).max() < 0.5
     # ... while the frame-to-frame noise's jitter drops by far more than half
