@@ -53,3 +53,16 @@ def foot_contacts(joints, fps, speed=CONTACT_SPEED, height=CONTACT_HEIGHT, windo
     floor = local_floor(joints, fps, window_s)
     h = joints[:, list(FOOT_JOINTS), 1] - floor[:, None]
     return (foot_speed(joints, fps) < speed) & (h < height)
+
+
+def planted_truth(joints, fps):
+    """(T,3) pelvis trajectory of the root fusion (gaip_blender.root_motion, foot_weight 1) fed with the
+    ground truth itself: its own foot contacts, its root-relative joints and, where no foot is down, its
+    true root velocity. Its drift against the truth is the part a planted-foot estimate cannot remove:
+    the mocap's feet move during what the contact rule calls contact (rolling, sliding, retargeting)."""
+    from gaip_mocap.gaip_blender.root_motion import fused_velocity, integrate
+    joints = np.asarray(joints, dtype=np.float64)
+    contact = foot_contacts(joints, fps).astype(np.float64)
+    rel = joints - joints[:, :1]
+    v = fused_velocity(contact, root_velocity(joints, fps), rel, fps, foot_weight=1.0)
+    return integrate(v, fps, joints[0, 0])

@@ -8,7 +8,9 @@ Splits: val and crosslab of the corpus, and holdout = the train clips models/tra
 out of translation training (the pose model trained on them). Each clip is solved by
 gaip_blender.engine (offline and online) and scored by mocap_data.translation_metrics against its
 ground truth, beside the two baselines (in place; the pelvis sensor's acceleration integrated twice),
-overall and per activity (mocap_data.activity). --noise re-synthesises the IMUs from the clip's motion
+overall and per activity (mocap_data.activity). Beside them, as a reference, `planted_truth`: the same
+fusion fed with the ground truth's own contacts and joints; its drift is what planting the feet cannot
+remove on that motion (the last column of --markdown). --noise re-synthesises the IMUs from the clip's motion
 with mocap_data.imu_realism (seeded per clip) instead of the cache's clean ones. --smooth: the engine's
 output smoothing, sigma in frames (default the engine's; 0: off); the keyed joints, and so the foot
 skating, are the smoothed ones, as in a bake.
@@ -23,12 +25,15 @@ import numpy as np
 
 from gaip_mocap.mocap_data import translation_metrics as TM
 from gaip_mocap.mocap_data.activity import ACTIVITIES, LOCOMOTION, activity_of
+from gaip_mocap.mocap_data.root_truth import planted_truth
 
 from .data import read_cache
 from .translation_data import is_holdout
 
 SPLITS = ("val", "holdout", "crosslab")
 METHODS = ("estimate",) + TM.BASELINES
+# a reference, not a method: the ground truth's own planted feet (mocap_data.root_truth.planted_truth)
+REFERENCE = "planted_truth"
 
 
 def split_clips(cache, split):
@@ -53,25 +58,30 @@ def score_clip(engine, clip, mode, realism=None):
     ori, acc = imu_of(clip, realism)
     sol = engine.solve(ori, acc, mode=mode)
     m = TM.with_baselines(sol.trans, sol.joints, acc, clip["joints"], engine.fps)
+    true = np.asarray(clip["joints"], np.float64)
+    m[REFERENCE] = TM.root_errors(planted_truth(true, engine.fps), true[:, 0], engine.fps)
     return {"id": clip.get("id"), "file": clip.get("file"), "activity": activity_of(clip.get("file", "")),
             "frames": int(len(ori)), **m}
 
 
 def summarise(per_clip):
     out = {"clips": len(per_clip)}
-    for method in METHODS:
-        out[method] = TM.aggregate([c[method] for c in per_clip if c[method] is not None])
+    def block(rows):
+        out = {m: TM.aggregate([c[m] for c in rows if c[m] is not None]) for m in METHODS}
+        if all(REFERENCE in c for c in rows):
+            out[REFERENCE] = TM.aggregate([c[REFERENCE] for c in rows], ("root_err_cm", "drift_pct"))
+        return out
+
+    out = {"clips": len(per_clip), **block(per_clip)}
     groups = {}
     for act in ACTIVITIES:
         rows = [c for c in per_clip if c["activity"] == act]
         if rows:
-            groups[act] = {"clips": len(rows), **{m: TM.aggregate([c[m] for c in rows if c[m] is not None])
-                                                  for m in METHODS}}
+            groups[act] = {"clips": len(rows), **block(rows)}
     out["by_activity"] = groups
     loco = [c for c in per_clip if c["activity"] in LOCOMOTION]
     if loco:
-        out["locomotion"] = {"clips": len(loco), **{m: TM.aggregate([c[m] for c in loco if c[m] is not None])
-                                                    for m in METHODS}}
+        out["locomotion"] = {"clips": len(loco), **block(loco)}
     return out
 
 
@@ -100,16 +110,18 @@ def _cell(agg, key):
 
 
 def markdown(res):
-    """One table: split / group, mode, then the three metrics for estimate | in place | acc integration."""
+    """One table: split / group, mode, then the three metrics for estimate | in place | acc integration,
+    and the planted ground truth's drift."""
     head = ("| split | clips | group | mode | root err cm (est / in place / acc) | drift % (est / in place / acc) "
-            "| foot skate cm/s (est / in place / acc) |")
-    lines = [head, "|---|---|---|---|---|---|---|"]
+            "| foot skate cm/s (est / in place / acc) | drift % of the planted truth |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
     for split, modes in res.items():
         for mode, s in modes.items():
             groups = [("all", s)] + ([("walking + running", s["locomotion"])] if "locomotion" in s else []) + \
                      [(a, g) for a, g in s["by_activity"].items()]
             for name, g in groups:
                 cells = [" / ".join(_cell(g[m], k) for m in METHODS) for k in TM.KEYS]
+                cells.append(_cell(g.get(REFERENCE), "drift_pct"))
                 lines.append(f"| {split} | {g['clips']} | {name} | {mode} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -80,3 +80,20 @@ def test_acc_integration_baseline_integrates_twice_from_rest():
     a = np.tile([0.0, 0.0, 2.0], (61, 1))
     p = TM.acc_integration(a, FPS)
     assert p[-1, 2] == pytest.approx(0.5 * 2.0 * 1.0 ** 2, rel=0.03)
+
+
+def test_the_planted_truth_follows_a_walk_whose_feet_stand_still_and_not_one_whose_feet_slide():
+    joints = walk(600)
+    still = TM.root_errors(RT.planted_truth(joints, FPS), joints[:, 0], FPS)
+    assert still["drift_pct"] < 0.5
+    # the stance foot creeps forward at 0.12 m/s (10 % of the walking speed, under the contact rule's
+    # speed) from where it landed; one foot is always in stance, so planting it loses 10 % of the travel
+    slide = joints.copy()
+    t = np.arange(len(joints)) / FPS
+    for k, foot in enumerate((10, 11)):
+        phase = (t / 0.5 + k) % 2.0                      # walk(): stance while phase < 1, 0.5 s each
+        slide[:, foot, 2] += np.where(phase < 1.0, 0.12 * phase * 0.5, 0.0)
+    contact = RT.foot_contacts(slide, FPS)
+    assert 0.3 < contact.mean() < 0.7                                # still counted as contact
+    slid = TM.root_errors(RT.planted_truth(slide, FPS), slide[:, 0], FPS)
+    assert slid["drift_pct"] == pytest.approx(10.0, abs=1.0)
