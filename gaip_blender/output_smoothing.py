@@ -6,8 +6,10 @@ where body motion has little power, and the jitter metric (third differences) we
 A Gaussian of `sigma` frames removes it (docs/results.md, "Output smoothing"). The taps reach
 r = min(ceil(3 sigma), FUTURE) frames to each side; sigma 0 turns smoothing off.
 
-- Offline (a whole take): centred on frame t, zero phase. At the take's ends the taps that fall
-  outside are left out and the rest renormalised.
+- Offline (a whole take): centred on frame t, zero phase. Past the take's ends the frames are odd
+  reflections through the first and the last frame, so the ends neither lag nor lead (leaving the
+  outside taps out would pull the first frame towards the next ones and the last towards the ones
+  before, and a planted foot with them).
 - Online: frame t is handed out when frame t + FUTURE arrives. Its past taps t - r .. t - 1 are the
   outputs already handed out (before smoothing), its own tap is what frame t would be handed out as
   (the online blend's, or index PAST alone), and its future taps t + 1 .. t + r come from the newest
@@ -52,18 +54,27 @@ def _finish(name, mean, rotations, dtype):
 BLOCK = 2048  # frames per step of smooth_take: its temporaries stay in the CPU's cache
 
 
-def _present_weight(num, r, w):
-    """(num,) sum of the taps of frame t that fall inside the take."""
-    ones = np.zeros(num + 2 * r)
-    ones[r:r + num] = 1.0
-    return sum(w[i] * ones[i:i + num] for i in range(2 * r + 1))
+def _reflected(src, a, b):
+    """src[a:b] for a range that may stick out of the take: frames before the first and after the last
+    are odd reflections through them (2 x[0] - x[-i], 2 x[T-1] - x[2(T-1) - i]), so a linear trend
+    continues and the smoothed ends neither lag nor lead."""
+    num = len(src)
+    idx = np.arange(a, b)
+    inside = np.clip(idx, 0, num - 1)
+    mirror = np.clip(np.where(idx < 0, -idx, np.where(idx >= num, 2 * (num - 1) - idx, idx)), 0, num - 1)
+    seg = np.asarray(src[mirror], np.float32)
+    out = idx != inside
+    if out.any():
+        seg[out] = 2 * np.asarray(src[inside[out]], np.float32) - seg[out]
+    return seg
 
 
 def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
-    """Offline: name -> (T, ...) arrays (None is passed through) -> the same, smoothed, centred. A
-    rotation's Gram-Schmidt reads only its first two columns, so only those are averaged."""
+    """Offline: name -> (T, ...) arrays (None is passed through) -> the same, smoothed, centred; past a
+    take's ends the frames are odd reflections (_reflected). A rotation's Gram-Schmidt reads only its
+    first two columns, so only those are averaged."""
     r, w = taps(sigma)
-    w32 = w.astype(np.float32)
+    w32 = (w / w.sum()).astype(np.float32)
     out = {}
     for name, x in values.items():
         if x is None or r == 0:
@@ -72,17 +83,13 @@ def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
         x = np.asarray(x)
         num, rot = len(x), name in rotations
         src = x[..., :2] if rot else x
-        norm = _present_weight(num, r, w).astype(np.float32).reshape((num,) + (1,) * (src.ndim - 1))
         res = np.empty(x.shape, dtype)
         for lo in range(0, num, BLOCK):
             hi = min(num, lo + BLOCK)
-            a, b = max(0, lo - r), min(num, hi + r)
-            seg = np.zeros((hi - lo + 2 * r,) + src.shape[1:], np.float32)
-            seg[r - (lo - a):r - (lo - a) + (b - a)] = src[a:b]
+            seg = _reflected(src, lo - r, hi + r)
             total = w32[0] * seg[:hi - lo]
             for i in range(1, 2 * r + 1):
                 total += w32[i] * seg[i:i + hi - lo]
-            total /= norm[lo:hi]
             res[lo:hi] = gram_schmidt(total) if rot else total
         out[name] = res
     return out

@@ -28,19 +28,24 @@ def test_taps_reach_three_sigma_but_never_past_the_windows_future():
             S.check_sigma(bad)
 
 
-def test_offline_smoothing_is_the_centred_weighted_mean_renormalised_at_the_ends(tiny_model):
+def test_offline_smoothing_is_the_centred_weighted_mean_with_odd_reflections_past_the_ends(tiny_model):
     ori, acc = random_take(50, seed=11)
     raw = Engine(*tiny_model, smooth=0).solve(ori, acc)
     sol = Engine(*tiny_model, smooth=SIGMA).solve(ori, acc)
     r, _ = S.taps(SIGMA)
     num = len(ori)
+    x = raw.pose.astype(np.float64)
+
+    def frame(u):  # past the ends: 2 x[0] - x[-u], 2 x[T-1] - x[2(T-1) - u]
+        return 2 * x[0] - x[-u] if u < 0 else 2 * x[num - 1] - x[2 * (num - 1) - u] if u >= num else x[u]
+
     for t in (0, 1, 2, 25, num - 2, num - 1):
-        ks = [k for k in range(-r, r + 1) if 0 <= t + k < num]
-        w = np.array([gauss(k) for k in ks])
-        pose = gram_schmidt(sum(wi * raw.pose[t + k].astype(np.float64) for wi, k in zip(w, ks)) / w.sum())
+        w = np.array([gauss(k) for k in range(-r, r + 1)])
+        pose = gram_schmidt(sum(wi * frame(t + k) for wi, k in zip(w, range(-r, r + 1))) / w.sum())
         assert np.abs(sol.pose[t] - pose).max() < 1e-5, t
         assert np.abs(sol.joints[t] - root_relative_joints(pose)).max() < 1e-5, t
-    assert np.abs(sol.pose - raw.pose).max() > 1e-3           # it does something
+    assert np.abs(sol.pose - raw.pose).max() > 1e-3           # it does something ...
+    assert np.abs(sol.pose[[0, -1]] - raw.pose[[0, -1]]).max() < 1e-5  # ... but the ends stay where they are
     rtr = np.einsum("tjki,tjkl->tjil", sol.pose.astype(np.float64), sol.pose.astype(np.float64))
     assert np.abs(rtr - np.eye(3)).max() < 1e-5 and np.linalg.det(sol.pose).min() > 0.999
 
@@ -108,6 +113,11 @@ def test_root_relative_joints_is_forward_kinematics_from_the_root():
     _, pos = forward_kinematics(pose)
     assert np.abs(root_relative_joints(pose) - (pos - pos[:, :1])).max() < 1e-12
     assert np.abs(root_relative_joints(pose[3]) - (pos[3] - pos[3, :1])).max() < 1e-12
+
+
+def test_a_linear_trend_is_kept_to_the_last_frame():
+    x = np.linspace(0.0, 1.0, 40)[:, None] * np.array([[1.0, -2.0, 0.5]])
+    assert np.abs(S.smooth_take({"joints": x}, 2.0)["joints"] - x).max() < 1e-6
 
 
 def test_a_constant_pose_is_kept_and_frame_noise_is_cut():
