@@ -23,7 +23,8 @@ gaip_blender.online_protocol), with each frame blended over the five windows tha
 stream does (gaip_blender.online_blend; --online-blend off reads index 20 alone, the paper's protocol;
 the JSON says which under "online_blend"). --smooth is the engine's output smoothing
 (gaip_blender.output_smoothing: a Gaussian of SIGMA frames over time, no added latency online; default
-the engine's, 0 scores the network's raw output; the JSON records it under "smooth"). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
+the engine's, 0 scores the network's raw output; the JSON records it under "smooth", and the ground truth's own jitter under "truth_jitter", per sequence and
+as {mean, std}, for scale: mocap jitters too). Metrics: mocap_data.metrics (SIP, angular, position error, jitter in
 100 m/s^3; mesh error only with --smpl-model, your own SMPL .npz, else null). Per-sequence means, then the mean
 and std over sequences. A file that fails is reported and skipped; the exit status is then 1.
 Root translation (devtools/translation_report.py, mocap_data.translation_metrics): root_err_cm,
@@ -163,8 +164,9 @@ def evaluate(engine, items, args, realism, log=print):
                 raise ModelError(f"{path}: the model's output is not finite at {bad.size} frame(s), first at "
                                  f"frame {int(bad[0])}")
             m = M.sequence_metrics(sol.pose, gt, fps=engine.fps, smpl_model=args.smpl_model)
+            truth_jitter = M.jitter_of_positions(M.joint_positions(np.asarray(gt, np.float64)), engine.fps) / 100.0
             entry = {"name": name, "source": str(path), "frames": int(len(gt)),
-                     "filled_samples": int(sol.filled.sum()), **m,
+                     "filled_samples": int(sol.filled.sum()), **m, "truth_jitter": truth_jitter,
                      **sequence_entry(sol, acc, gt, gt_trans, engine.fps)}
             if notes:  # what the reader found (damaged records, gaps, invalid samples): never silent
                 entry["notes"] = notes
@@ -239,6 +241,8 @@ def run(args):
     if args.mode == "online":
         result["online_blend"] = engine.online_blend
     result["smooth"] = engine.smooth
+    tj = [s["truth_jitter"] for s in per_seq]
+    result["truth_jitter"] = {"mean": float(np.mean(tj)), "std": float(np.std(tj))}
     if args.calibrate:
         from gaip_mocap.mocap_data.calibration_synth import aggregate as aggregate_calibration
         result["calibration"] = {"noise": realism.as_dict(), "seed": args.seed,

@@ -9,7 +9,7 @@ from gaip_mocap.devtools.cli import main
 from gaip_mocap.gaip_blender.engine import Engine
 from gaip_mocap.gaip_blender.fk import forward_kinematics
 from gaip_mocap.mocap_data.imu_synth import synthesize_from_fk
-from gaip_mocap.mocap_data.metrics import sequence_metrics
+from gaip_mocap.mocap_data.metrics import jitter_of_positions, joint_positions, sequence_metrics
 from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat
 from gaip_mocap.gaip_blender.skeleton import IMU_NAMES
 from onnx_fixture import tiny_model  # noqa: F401 (fixture)
@@ -41,15 +41,18 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
     src = tmp_path / "takes"
     src.mkdir()
     a = write_gt_take(src / "a.gtake", 90, 1)
-    write_gt_take(src / "b.gtake", 70, 2)
+    b = write_gt_take(src / "b.gtake", 70, 2)
     out = tmp_path / "res.json"
     rc = main(["evaluate", "--model", str(tiny_model[0]), "--source", str(src), "--json", str(out)])
     assert rc == 0
     res = json.loads(out.read_text())
     assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence", "baselines",
-                        "translation", "smooth"}
+                        "translation", "smooth", "truth_jitter"}
     assert res["mode"] == "offline" and res["sequences"] == 2 and res["frames"] == 160
     assert res["smooth"] == Engine(*tiny_model).smooth > 0
+    want = [jitter_of_positions(joint_positions(t[2]), 60.0) / 100 for t in (a, b)]
+    assert [s["truth_jitter"] for s in res["per_sequence"]] == pytest.approx(want, rel=1e-4)  # float32 in the take
+    assert res["truth_jitter"]["mean"] == pytest.approx(np.mean(want)) and want[0] > 0
     assert set(res["metrics"]) == {"sip_deg", "ang_deg", "pos_cm", "jitter", "mesh_cm", "root_err_cm", "drift_pct",
                                    "foot_skate_cm_s"}
     assert res["metrics"]["mesh_cm"] is None
