@@ -28,6 +28,8 @@ from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
+
+from .commands.smooth_option import smoothing_sigma
 from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, read_manifest, selected
 from gaip_mocap.mocap_data.metrics import aggregate
 
@@ -125,7 +127,7 @@ def main(argv=None):
     ap.add_argument("--json", type=Path, help="write every cell's figures as JSON")
     ap.add_argument("--online-blend", choices=("on", "off"), default="on",
                     help="online cells blend the windows holding each frame (on) or read index 20 (off)")
-    ap.add_argument("--smooth", type=float, default=DEFAULT_SIGMA, metavar="SIGMA",
+    ap.add_argument("--smooth", type=smoothing_sigma, default=DEFAULT_SIGMA, metavar="SIGMA",
                     help=f"output smoothing of every cell, sigma in frames (default {DEFAULT_SIGMA:g}; 0: off)")
     args = ap.parse_args(argv)
     models = {}

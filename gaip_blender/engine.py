@@ -249,7 +249,8 @@ class OnlineStream:
         self.skipped = 0  # frames dropped before every sensor had been valid once
         self.filled = self.holder.filled  # (6,) sensors held in the last pushed frame
         self.last_frame = None  # index of the frame (counting every push() call) of the last pose returned
-        self._keyed = None  # (pose, joints or None until asked) of the last pose returned
+        self._pose = None    # the last pose returned
+        self._joints = None  # its joints: the graph's own, or None until asked for (see last_joints)
         self.last_trans = None  # (3,) root translation of the last pose returned (None without translation)
         self.last_contact = None  # (2,) its foot contact probabilities
         self.flushed_trans = []  # root translations of the poses the last flush() returned
@@ -282,7 +283,7 @@ class OnlineStream:
         if self.smooth is not None:
             pose_t = self.smooth.push(frame, {"pose": pose_t}, {"pose": pose[0]})["pose"]
         own = self.blend is None and self.smooth is None
-        self._keyed = (pose_t, root_joints if own or root_joints is None else None, root_joints is not None)
+        self._pose, self._joints = pose_t, (root_joints if own else None)
         if self.tracker is not None:
             c, v = self.translation.run(ori, acc, joints)
             self.last_contact = c[0, op.OUTPUT_INDEX]
@@ -298,13 +299,9 @@ class OnlineStream:
     def last_joints(self):
         """(24,3) root-relative joints of the last pose returned (its forward kinematics when it was
         blended or smoothed, computed when first asked for), or None."""
-        if self._keyed is None:
-            return None
-        pose, joints, has_joints = self._keyed
-        if joints is None and has_joints:
-            joints = root_relative_joints(pose).astype(np.float32)
-            self._keyed = (pose, joints, has_joints)
-        return joints
+        if self._joints is None and self._pose is not None and "joints" in self.engine.output_names:
+            self._joints = root_relative_joints(self._pose).astype(np.float32)
+        return self._joints
 
     def push(self, ori_t, acc_t, valid_t=None):
         """Enter one frame (ori (6,3,3), acc (6,3)); returns the pose (24,3,3) of frame t-5, or None."""

@@ -23,6 +23,28 @@ SPAN = len(WEIGHTS)
 _WEIGHT_UP_TO = np.cumsum(WEIGHTS)
 
 
+def finish(name, mean, rotations, dtype):
+    """A mean of outputs -> the output: rotations back to rotations (Gram-Schmidt), the rest as it is."""
+    return (gram_schmidt(mean) if name in rotations else mean).astype(dtype)
+
+
+def flat_layout(shapes):
+    """name -> shape of one frame's output -> ([(name, shape, offset, size)], width): the outputs side by
+    side in one flat row, so a frame's mean is a few array operations whatever their number."""
+    layout, at = [], 0
+    for name, shape in shapes.items():
+        size = int(np.prod(shape))
+        layout.append((name, tuple(shape), at, size))
+        at += size
+    return layout, at
+
+
+def unflatten(row, layout, rotations, dtype):
+    """A flat mean row -> name -> output (finish)."""
+    return {name: finish(name, row[at:at + size].reshape(shape), rotations, dtype)
+            for name, shape, at, size in layout}
+
+
 class TakeBlend:
     """Whole take in batches of windows: add(start, name -> (n, WINDOW, ...)) for rows start .. start+n-1 in
     order, then result(). Memory: one (T, ...) sum per output."""
@@ -47,8 +69,8 @@ class TakeBlend:
         weight = _WEIGHT_UP_TO[np.minimum(np.arange(self.num), SPAN - 1)]
         out = {}
         for name, total in self.total.items():
-            mean = total / weight.reshape((self.num,) + (1,) * (total.ndim - 1))
-            out[name] = (gram_schmidt(mean) if name in self.rotations else mean).astype(dtype)
+            out[name] = finish(name, total / weight.reshape((self.num,) + (1,) * (total.ndim - 1)), self.rotations,
+                               dtype)
         return out
 
 
@@ -69,12 +91,8 @@ class StreamBlend:
 
     def add(self, frame, windows):
         if self.layout is None:
-            self.layout, at = [], 0
-            for name, w in windows.items():
-                size = int(np.prod(w.shape[1:]))
-                self.layout.append((name, w.shape[1:], at, size))
-                at += size
-            self.rows = np.zeros((SPAN, SPAN, at), np.float64)
+            self.layout, width = flat_layout({name: w.shape[1:] for name, w in windows.items()})
+            self.rows = np.zeros((SPAN, SPAN, width), np.float64)
         slot = self.rows[frame % SPAN]
         for name, _, at, size in self.layout:
             slot[:, at:at + size] = windows[name][op.OUTPUT_INDEX:op.OUTPUT_INDEX + SPAN].reshape(SPAN, size)
@@ -83,9 +101,4 @@ class StreamBlend:
         have = min(frame + 1, SPAN)  # windows read at frame, frame - 1, ..., frame - have + 1
         j = np.arange(have)
         w = WEIGHTS[:have] / WEIGHTS[:have].sum()
-        row = w @ self.rows[(frame - j) % SPAN, j]
-        out = {}
-        for name, shape, at, size in self.layout:
-            mean = row[at:at + size].reshape(shape)
-            out[name] = (gram_schmidt(mean) if name in self.rotations else mean).astype(dtype)
-        return out
+        return unflatten(w @ self.rows[(frame - j) % SPAN, j], self.layout, self.rotations, dtype)

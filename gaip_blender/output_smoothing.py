@@ -25,6 +25,7 @@ import math
 import numpy as np
 
 from . import online_protocol as op
+from .online_blend import finish, flat_layout, unflatten
 from .rotations import gram_schmidt
 
 DEFAULT_SIGMA = 1.5  # frames at the model's rate (25 ms at 60 fps), chosen on validation
@@ -45,10 +46,6 @@ def taps(sigma):
     r = min(int(math.ceil(3 * sigma)), op.FUTURE)
     k = np.arange(-r, r + 1, dtype=np.float64)
     return r, np.exp(-0.5 * (k / sigma) ** 2)
-
-
-def _finish(name, mean, rotations, dtype):
-    return (gram_schmidt(mean) if name in rotations else mean).astype(dtype)
 
 
 BLOCK = 2048  # frames per step of smooth_take: its temporaries stay in the CPU's cache
@@ -132,8 +129,8 @@ class TakeSmooth:
                 if lo < self.num:
                     total[lo:] += w[i] * x[:self.num - lo]
                     weight[lo:] += w[i]
-            out[name] = _finish(name, total / weight.reshape((self.num,) + (1,) * (x.ndim - 1)),
-                                self.rotations, dtype)
+            out[name] = finish(name, total / weight.reshape((self.num,) + (1,) * (x.ndim - 1)),
+                               self.rotations, dtype)
         return out
 
 
@@ -156,14 +153,9 @@ class StreamSmooth:
         if r == 0:
             return dict(handed)
         if self.layout is None:
-            self.layout, at = [], 0
-            for name, x in handed.items():
-                if x is not None:
-                    size = int(np.prod(np.shape(x)))
-                    self.layout.append((name, np.shape(x), at, size))
-                    at += size
-            self.ring = np.zeros((r, at))
-            self.future = np.zeros((r, at))
+            self.layout, width = flat_layout({name: np.shape(x) for name, x in handed.items() if x is not None})
+            self.ring = np.zeros((r, width))
+            self.future = np.zeros((r, width))
         row = np.empty(self.ring.shape[1])
         for name, shape, at, size in self.layout:
             row[at:at + size] = np.reshape(handed[name], size)
@@ -176,8 +168,4 @@ class StreamSmooth:
             total += w[r - j] @ self.ring[(frame - j) % r]
             weight += w[r - j].sum()
         self.ring[frame % r] = row
-        mean = total / weight
-        out = {name: None for name in handed}
-        for name, shape, at, size in self.layout:
-            out[name] = _finish(name, mean[at:at + size].reshape(shape), self.rotations, dtype)
-        return out
+        return {name: None for name in handed} | unflatten(total / weight, self.layout, self.rotations, dtype)
