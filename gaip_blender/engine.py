@@ -22,12 +22,15 @@ Input goes through sample_fill first: invalid samples are held and flagged, neve
 Root translation: when the model card names a translation graph (gaip_blender.translation), each pose
 window's `joints` go through it in the same windows (offline the same chunks, online the same 26-frame
 window), and gaip_blender.root_motion fuses its contacts and velocity into `Solution.trans`; otherwise
-`trans` is None and `translation_note` says why.
+`trans` is None and `translation_note` says why. With a root translation the foot lock (gaip_blender.foot_lock,
+`foot_lock`, on by default) then keeps each foot the contact head puts on the ground where it landed, by
+IK of hip and knee; it decides from the present and the past only, so a take and the live stream lock alike.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import foot_lock as fl
 from . import online_protocol as op
 from .online_blend import StreamBlend, TakeBlend
 from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_take
@@ -71,13 +74,15 @@ def chunk_plan(num_frames, chunk, context):
 
 class Engine:
     def __init__(self, model_path=None, card_path=None, threads=1, chunk=None, context=None, batch=None,
-                 translation=True, online_blend=True, smooth=None):
+                 translation=True, online_blend=True, smooth=None, foot_lock=True):
         """translation: True = the translation graph the card names (none named: in place, see
         translation_note), False = none, or the path of a translation .onnx to use instead.
         online_blend: online output = the blend of the windows holding a frame (online_blend), else the
         window read at index 20 alone. smooth: output smoothing sigma in frames (None: DEFAULT_SIGMA;
-        0: off, the network's own output)."""
+        0: off, the network's own output). foot_lock: lock planted feet by leg IK when there is a root
+        translation (gaip_blender.foot_lock); False keys the legs as the pose gives them."""
         self.online_blend = bool(online_blend)
+        self.foot_lock = bool(foot_lock)
         self.smooth = DEFAULT_SIGMA if smooth is None else check_sigma(smooth)
         self.card, self.session = verify_model(model_path, card_path, threads)
         tuning = self.card.get("inference") or {}
@@ -125,6 +130,9 @@ class Engine:
             if joints is not root_joints:  # a blended or smoothed pose is keyed: plant its feet (plant_offset)
                 trans = root_motion.planted(trans, contact, joints, root_joints, tm.low, tm.high, tm.foot_weight,
                                             floor)
+            locked = fl.lock_take(pose, trans, contact) if self.foot_lock else pose
+            if locked is not pose:
+                pose, joints = locked, _keyed_joints(locked, joints)
         return Solution(pose, joints, filled, trans, contact)
 
     def solve_offline(self, ori, acc, valid=None):
@@ -241,6 +249,7 @@ class OnlineStream:
         self.holder = SampleHolder()
         self.blend = StreamBlend() if engine.online_blend else None
         self.smooth = StreamSmooth(engine.smooth) if engine.smooth else None
+        self.lock = fl.StreamLock() if tm is not None and engine.foot_lock else None
         w = op.WINDOW
         self._ori = np.zeros((1, 2 * w, 6, 3, 3), np.float32)
         self._acc = np.zeros((1, 2 * w, 6, 3), np.float32)
@@ -293,6 +302,10 @@ class OnlineStream:
                 trans = root_motion.planted(trans, self.last_contact, self.last_joints, root_joints, tm.low,
                                             tm.high, tm.foot_weight, self.tracker.floor)
             self.last_trans = trans
+            locked = pose_t if self.lock is None else self.lock.step(pose_t, trans, self.last_contact)
+            if locked is not pose_t:
+                pose_t = self._pose = locked
+                self._joints = None
         return pose_t
 
     @property
@@ -342,4 +355,6 @@ class OnlineStream:
             self.blend.reset()
         if self.tracker is not None:
             self.tracker.reset()
+        if self.lock is not None:
+            self.lock.reset()
         return out

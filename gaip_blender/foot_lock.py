@@ -1,0 +1,212 @@
+"""Foot lock: a foot that the translation graph says is on the ground stays where it landed (numpy).
+
+The root fusion (root_motion) can plant only one foot, the supporting one, and only by the fusion's
+foot_weight. The other foot in double support, and the share the weight leaves, move with the pose's
+error: that is the foot skating left after the root is fused. The lock fixes it in the legs:
+- a foot whose contact probability reaches `on` locks at its world position of that frame;
+- while locked, a two-bone IK of hip and knee (the ankle keeps its world orientation) puts the foot
+  joint (toe base, root_motion.FOOT_JOINTS) back on that spot every frame;
+- it releases when the probability falls under `off`, or when the free foot has moved more than
+  `max_slide` metres from the spot (a wrong contact: the leg is not stretched after it); the offset left at
+  release fades out over `release_frames` frames, so nothing pops.
+
+The decision uses only the current frame and the past, so a take locks exactly as a live stream does
+(`lock_take` == `StreamLock` frame by frame). Nothing moves the root, the pelvis or the upper body; a foot
+the leg cannot reach slides as little as a straight leg allows.
+"""
+import numpy as np
+
+from .rotations import axis_angle_to_matrix
+from .skeleton import REST_OFFSETS
+
+LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))  # (hip, knee, ankle, foot) of the left and the right leg
+DEFAULT_ON, DEFAULT_OFF = 0.9, 0.5
+DEFAULT_MAX_SLIDE = 0.2   # metres
+DEFAULT_RELEASE = 6       # frames (0.1 s at 60 fps) to ease a released foot back to the pose
+DEFAULT_EASE = 4          # frames to ease a landing foot onto its spot
+_OFF = np.asarray(REST_OFFSETS, np.float64)
+
+
+def check_thresholds(on, off):
+    if not 0.0 <= off < on <= 1.0:
+        raise ValueError(f"foot lock needs 0 <= off < on <= 1, got on={on}, off={off}")
+
+
+def leg_chain(pose, leg):
+    """pose (N,24,3,3) local rotations -> globals (G_pelvis, G_hip, G_knee, G_ankle) (N,3,3) each and
+    root-relative world-oriented positions (hip, knee, ankle, foot) (N,3) each of one leg."""
+    hip, knee, ankle, foot = LEGS[leg]
+    g0 = pose[:, 0]
+    gh = g0 @ pose[:, hip]
+    gk = gh @ pose[:, knee]
+    ga = gk @ pose[:, ankle]
+    ph = g0 @ _OFF[hip]
+    pk = ph + gh @ _OFF[knee]
+    pa = pk + gk @ _OFF[ankle]
+    pf = pa + ga @ _OFF[foot]
+    return (g0, gh, gk, ga), (ph, pk, pa, pf)
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(n, 1e-12), n[..., 0]
+
+
+def _rotation_between(a, b):
+    """(N,3,3) minimal rotations taking directions a to b (N,3)."""
+    ua, _ = _unit(a)
+    ub, _ = _unit(b)
+    axis = np.cross(ua, ub)
+    s = np.linalg.norm(axis, axis=-1)
+    angle = np.arctan2(s, np.einsum("ni,ni->n", ua, ub))
+    return axis_angle_to_matrix(axis / np.maximum(s, 1e-12)[:, None] * np.where(s > 1e-12, angle, 0.0)[:, None])
+
+
+def _hinge_angle(u, v, n, d):
+    """(N,) the angle about unit axes n (N,3) to turn v (N,3) so that |u + R(angle) v| = d, the smaller
+    of the two solutions (as close as the hinge allows when d is out of reach)."""
+    un, nv = np.einsum("ni,ni->n", u, n), np.einsum("ni,ni->n", n, v)
+    p = np.einsum("ni,ni->n", u, v) - un * nv
+    q = np.einsum("ni,ni->n", u, np.cross(n, v))
+    want = 0.5 * (d * d - np.einsum("ni,ni->n", u, u) - np.einsum("ni,ni->n", v, v)) - un * nv
+    m = np.maximum(np.hypot(p, q), 1e-12)
+    phi, alpha = np.arctan2(q, p), np.arccos(np.clip(want / m, -1.0, 1.0))
+    wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi
+    a, b = wrap(phi + alpha), wrap(phi - alpha)
+    return np.where(np.abs(a) <= np.abs(b), a, b)
+
+
+def reach(pose, leg, foot_target, rows):
+    """Two-bone IK in place: for the frames `rows` of pose (N,24,3,3) float64, turn the leg's hip and knee
+    so its foot joint lands on foot_target (len(rows),3) (root-relative, world-oriented), the ankle's
+    world orientation unchanged. The knee only flexes about its parent's x axis (SMPL's flexion axis), so
+    it never swings sideways; then the hip turns the leg onto the target."""
+    if not len(rows):
+        return
+    hip, knee, ankle, _ = LEGS[leg]
+    sub = pose[rows]
+    (g0, gh, gk, ga), (ph, pk, pa, pf) = leg_chain(sub, leg)
+    ankle_target = foot_target - (pf - pa)
+    _, d_want = _unit(ankle_target - ph)
+    flex = _hinge_angle(pk - ph, pa - pk, gh[:, :, 0], d_want)
+    bend = axis_angle_to_matrix(gh[:, :, 0] * flex[:, None])          # about the knee, world frame
+    pa_bent = pk + np.einsum("nij,nj->ni", bend, pa - pk)
+    swing = _rotation_between(pa_bent - ph, ankle_target - ph)        # about the hip, world frame
+    gh_new = swing @ gh
+    gk_new = swing @ bend @ gk
+    sub[:, hip] = np.swapaxes(g0, -1, -2) @ gh_new
+    sub[:, knee] = np.swapaxes(gh_new, -1, -2) @ gk_new
+    sub[:, ankle] = np.swapaxes(gk_new, -1, -2) @ ga
+    pose[rows] = sub
+
+
+def _ease(x):
+    """smoothstep: 0 -> 1 with zero slope at both ends, so a blend through it never steps the velocity."""
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class LockState:
+    """Per foot: free, locking (easing onto the spot), locked, or releasing (easing back to the pose).
+
+    A foot's target is spot + (free - spot) * weight, the weight easing 1 -> 0 over `ease_frames` after a
+    lock and 0 -> 1 over `release_frames` after a release: the foot's position and velocity stay continuous
+    (a locked foot stands still, so it leaves and lands with zero speed)."""
+
+    def __init__(self, on=DEFAULT_ON, off=DEFAULT_OFF, max_slide=DEFAULT_MAX_SLIDE, release_frames=DEFAULT_RELEASE,
+                 ease_frames=DEFAULT_EASE):
+        check_thresholds(on, off)
+        self.on, self.off, self.max_slide = float(on), float(off), float(max_slide)
+        self.release_frames, self.ease_frames = max(int(release_frames), 0), max(int(ease_frames), 0)
+        self.reset()
+
+    def reset(self):
+        self.locked = [False, False]  # locking or locked
+        self.spot = [None, None]      # where a locked foot stays (world)
+        self.age = [0, 0]             # frames since the last lock or release
+        self.slid = [False, False]    # the last release was a slide, not a lift: no new lock until it has eased out
+        self.shown = [None, None]     # the foot's target on the last frame
+
+    def _weight(self, f):
+        """The free pose's share of the target for foot f at its current age."""
+        if self.locked[f]:
+            return 1.0 - _ease((self.age[f] + 1) / (self.ease_frames + 1))
+        return _ease((self.age[f] + 1) / (self.release_frames + 1))
+
+    def step(self, free_feet, contact):
+        """free_feet (2,3) world positions of the feet as posed, contact (2,) -> (targets (2,3), active (2,))."""
+        targets = np.array(free_feet, dtype=np.float64)
+        active = np.zeros(2, bool)
+        for f in range(2):
+            free = targets[f].copy()
+            if self.locked[f]:
+                slid = np.linalg.norm(free - self.spot[f]) > self.max_slide
+                if contact[f] < self.off or slid:
+                    # ease out from where the foot was last shown (a lock still easing in is not on its spot yet)
+                    self.locked[f], self.slid[f], self.age[f], self.spot[f] = False, bool(slid), 0, self.shown[f]
+            elif self.spot[f] is not None and contact[f] >= self.on and not self.slid[f]:
+                # landing again while still easing out: lock where the foot is now, no jump
+                w = self._weight(f)
+                self.spot[f], self.locked[f], self.age[f] = self.spot[f] + (free - self.spot[f]) * w, True, \
+                    self.ease_frames
+            elif self.spot[f] is None and contact[f] >= self.on:
+                self.spot[f], self.locked[f], self.age[f] = free, True, 0
+            if self.spot[f] is None:
+                continue
+            w = self._weight(f)
+            targets[f], active[f] = self.spot[f] + (free - self.spot[f]) * w, w < 1.0
+            self.shown[f] = targets[f].copy()
+            self.age[f] += 1
+            if not self.locked[f] and self.age[f] > self.release_frames:
+                self.spot[f], self.slid[f] = None, False   # eased out: free again
+        return targets, active
+
+
+def _apply(pose, trans, targets, active):
+    """IK every active foot to its world target; pose (N,24,3,3) float64 is changed in place."""
+    pelvis = _OFF[0] + np.asarray(trans, np.float64).reshape(-1, 3)
+    for leg in range(2):
+        rows = np.flatnonzero(active[:, leg])
+        reach(pose, leg, targets[rows, leg] - pelvis[rows], rows)
+
+
+def free_feet_world(pose, trans):
+    """(N,2,3) world positions of the two foot joints of pose (N,24,3,3) with SMPL trans (N,3)."""
+    pelvis = _OFF[0] + np.asarray(trans, np.float64).reshape(-1, 3)
+    return np.stack([leg_chain(pose, leg)[1][3] for leg in range(2)], axis=1) + pelvis[:, None]
+
+
+def lock_take(pose, trans, contact, **settings):
+    """A whole take: pose (T,24,3,3), trans (T,3), contact (T,2) -> the locked pose (T,24,3,3), the dtype
+    given; `pose` itself when no foot ever locks. `settings`: LockState's on, off, max_slide,
+    release_frames, ease_frames."""
+    out = np.array(pose, dtype=np.float64)
+    if not len(out) or not (np.asarray(contact) >= LockState(**settings).on).any():
+        return pose
+    feet = free_feet_world(out, trans)
+    state = LockState(**settings)
+    targets = np.empty_like(feet)
+    active = np.zeros(feet.shape[:2], bool)
+    for t in range(len(out)):
+        targets[t], active[t] = state.step(feet[t], contact[t])
+    _apply(out, trans, targets, active)
+    return out.astype(np.asarray(pose).dtype, copy=False)
+
+
+class StreamLock:
+    """The same lock one frame at a time (live): step(pose_t (24,3,3), trans_t (3,), contact_t (2,))."""
+
+    def __init__(self, **settings):
+        self.state = LockState(**settings)
+
+    def reset(self):
+        self.state.reset()
+
+    def step(self, pose_t, trans_t, contact_t):
+        """-> the locked pose (24,3,3), the dtype given; `pose_t` itself when no foot is held."""
+        out = np.array(pose_t, dtype=np.float64)[None]
+        targets, active = self.state.step(free_feet_world(out, trans_t)[0], contact_t)
+        if not active.any():
+            return pose_t
+        _apply(out, np.asarray(trans_t)[None], targets[None], active[None])
+        return out[0].astype(np.asarray(pose_t).dtype, copy=False)
