@@ -4,7 +4,7 @@
            [--cache cache/corpus] [--splits val crosslab_select crosslab_report] [--noise none light field]
            [--modes offline online]
            [--jobs 2] [--out runs/model_report] [--json OUT] [--markdown] [--online-blend on|off]
-           [--smooth SIGMA]
+           [--smooth SIGMA] [--foot-lock on|off]
 
 Each cell is `python -m gaip_blender evaluate --model M --source <the split's clips> --noise N --mode X
 --json <out>/<label>/<split>_<noise>_<mode>.json`, as a user would run it (`field` calibrates). The
@@ -15,7 +15,10 @@ cell is the whole split's, and its figures are the mean over that group's sequen
 seed depends on the file alone, so they equal a run on the group's files). A cell whose JSON is newer
 than its model, made with the same --online-blend and --smooth (output smoothing, sigma in frames; default
 the engine's; cells written before it existed are unsmoothed, 0), is reused, so an interrupted report
-resumes. Use a fresh --out for another --smooth: a cell's file name does not carry it.
+resumes. Use a fresh --out for another --smooth: a cell's file name does not carry it. --foot-lock is
+off by default here: the grid compares pose models, and the lock (gaip_blender.foot_lock) comes with a
+translation graph that not every model has; on scores the legs as a bake keys them (a cell is reused only
+with the same setting; cells written before it existed had none).
 Prints one table: a row per cell, a column per model, "SIP / angle / position / jitter".
 """
 import argparse
@@ -62,25 +65,26 @@ def cell_path(out, label, split, noise, mode):
     return Path(out) / label / f"{split}_{noise}_{mode}.json"
 
 
-def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA):
+def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA, foot_lock=False):
     """A cell newer than its model, made with the same smoothing (cells written before it existed are
     unsmoothed), and an online one with the same blend setting (cells written before the blend existed
     read index 20 alone)."""
     if not path.exists() or path.stat().st_mtime <= Path(model).stat().st_mtime:
         return False
     cell = json.loads(path.read_text())
-    if float(cell.get("smooth", 0.0)) != float(smooth):
+    if float(cell.get("smooth", 0.0)) != float(smooth) or bool(cell.get("foot_lock", False)) != bool(foot_lock):
         return False
     return mode != "online" or cell.get("online_blend", False) == blend
 
 
-def run_cell(model, sources, noise, mode, path, blend=True, smooth=DEFAULT_SIGMA):
-    if reusable(path, model, mode, blend, smooth):
+def run_cell(model, sources, noise, mode, path, blend=True, smooth=DEFAULT_SIGMA, foot_lock=False):
+    if reusable(path, model, mode, blend, smooth, foot_lock):
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "gaip_blender", "evaluate", "--model", str(model), "--noise", noise,
            "--mode", mode, "--json", str(path), "--online-blend", "on" if blend else "off",
-           "--smooth", repr(float(smooth)), "--source", *map(str, sources)]
+           "--smooth", repr(float(smooth)), "--foot-lock", "on" if foot_lock else "off",
+           "--source", *map(str, sources)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd[:10])} ... failed ({done.returncode}): {done.stderr[-2000:]}")
@@ -129,6 +133,8 @@ def main(argv=None):
                     help="online cells blend the windows holding each frame (on) or read index 20 (off)")
     ap.add_argument("--smooth", type=smoothing_sigma, default=DEFAULT_SIGMA, metavar="SIGMA",
                     help=f"output smoothing of every cell, sigma in frames (default {DEFAULT_SIGMA:g}; 0: off)")
+    ap.add_argument("--foot-lock", choices=("on", "off"), default="off",
+                    help="score the legs the foot lock keys (models with a translation graph only; default off)")
     args = ap.parse_args(argv)
     models = {}
     for item in args.model:
@@ -144,7 +150,8 @@ def main(argv=None):
     bases = sorted({b for b, _ in groups.values()})
     sources = {b: split_sources(args.cache, b) for b in bases}
     blend = args.online_blend == "on"
-    jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m), blend, args.smooth)
+    jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m), blend, args.smooth,
+             args.foot_lock == "on")
             for label in models for b in bases for n in args.noise for m in args.modes]
     with ThreadPoolExecutor(args.jobs) as pool:
         for path in pool.map(lambda j: run_cell(*j), jobs):

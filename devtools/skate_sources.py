@@ -1,5 +1,5 @@
 """Where online foot skating comes from: the online root fusion re-run with one part swapped for its
-offline counterpart at a time, on a split of the corpus cache.
+offline counterpart at a time, on a split of the corpus cache (the foot lock off: this takes the fusion apart).
 
     python -m gaip_mocap.devtools.skate_sources [--cache cache/corpus_dm] [--split val] [--model models/gaip.onnx]
 
@@ -47,7 +47,7 @@ def main(argv=None):
     ap.add_argument("--split", default="val")
     ap.add_argument("--model", default="models/gaip.onnx")
     args = ap.parse_args(argv)
-    engine = Engine(args.model, threads=1)
+    engine = Engine(args.model, threads=1, foot_lock=False)   # it takes the root fusion apart, not the legs
     if engine.translation is None:
         raise SystemExit(f"{args.model}: {engine.translation_note}")
     per = [rows_for_clip(engine, c) for c in read_cache(args.cache, args.split)]

@@ -62,13 +62,19 @@ def _rotation_between(a, b):
     return axis_angle_to_matrix(axis / np.maximum(s, 1e-12)[:, None] * np.where(s > 1e-12, angle, 0.0)[:, None])
 
 
-def _hinge_angle(u, v, n, d):
-    """(N,) the angle about unit axes n (N,3) to turn v (N,3) so that |u + R(angle) v| = d, the smaller
-    of the two solutions (as close as the hinge allows when d is out of reach)."""
+def _hinge_terms(u, v, n):
+    """|u + R(angle) v|^2 = |u|^2 + |v|^2 + 2 (p cos + q sin + c) for a turn of v about unit axes n."""
     un, nv = np.einsum("ni,ni->n", u, n), np.einsum("ni,ni->n", n, v)
     p = np.einsum("ni,ni->n", u, v) - un * nv
     q = np.einsum("ni,ni->n", u, np.cross(n, v))
-    want = 0.5 * (d * d - np.einsum("ni,ni->n", u, u) - np.einsum("ni,ni->n", v, v)) - un * nv
+    return p, q, un * nv
+
+
+def _hinge_angle(u, v, n, d):
+    """(N,) the angle about unit axes n (N,3) to turn v (N,3) so that |u + R(angle) v| = d, the smaller
+    of the two solutions (as close as the hinge allows when d is out of reach)."""
+    p, q, c = _hinge_terms(u, v, n)
+    want = 0.5 * (d * d - np.einsum("ni,ni->n", u, u) - np.einsum("ni,ni->n", v, v)) - c
     m = np.maximum(np.hypot(p, q), 1e-12)
     phi, alpha = np.arctan2(q, p), np.arccos(np.clip(want / m, -1.0, 1.0))
     wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi
@@ -76,20 +82,53 @@ def _hinge_angle(u, v, n, d):
     return np.where(np.abs(a) <= np.abs(b), a, b)
 
 
+def _hinge_reach(u, v, n):
+    """(N,) the longest |u + R(angle) v| the hinge allows."""
+    p, q, c = _hinge_terms(u, v, n)
+    sq = np.einsum("ni,ni->n", u, u) + np.einsum("ni,ni->n", v, v) + 2.0 * (np.hypot(p, q) + c)
+    return np.sqrt(np.maximum(sq, 0.0))
+
+
+def _roll(foot_target, heel, hip, longest, iterations=30):
+    """(N,3,3) rotations of the foot about its toe-base spot that bring the ankle (foot_target + heel,
+    heel = ankle - foot) within `longest` of the hip: the heel lifts, as at the end of a stance, by the
+    least angle that does it (bisection; turned all the way towards the hip when even that is short)."""
+    to_hip = hip - foot_target
+    axis, s = _unit(np.cross(heel, to_hip))
+    full = np.arctan2(s, np.einsum("ni,ni->n", heel, to_hip))
+    lo, hi = np.zeros(len(heel)), full.copy()
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        turned = np.einsum("nij,nj->ni", axis_angle_to_matrix(axis * mid[:, None]), heel)
+        short = np.linalg.norm(foot_target + turned - hip, axis=-1) <= longest
+        hi, lo = np.where(short, mid, hi), np.where(short, lo, mid)
+    return axis_angle_to_matrix(axis * hi[:, None])
+
+
 def reach(pose, leg, foot_target, rows):
     """Two-bone IK in place: for the frames `rows` of pose (N,24,3,3) float64, turn the leg's hip and knee
-    so its foot joint lands on foot_target (len(rows),3) (root-relative, world-oriented), the ankle's
-    world orientation unchanged. The knee only flexes about its parent's x axis (SMPL's flexion axis), so
-    it never swings sideways; then the hip turns the leg onto the target."""
+    so its foot joint lands on foot_target (len(rows),3) (root-relative, world-oriented). The knee only
+    flexes about its parent's x axis (SMPL's flexion axis), so it never swings sideways; then the hip turns
+    the leg onto the target. The ankle keeps its world orientation, unless the target is further than
+    the straightened leg reaches: then the foot rolls about the toe base (the heel lifts) just enough."""
     if not len(rows):
         return
     hip, knee, ankle, _ = LEGS[leg]
     sub = pose[rows]
     (g0, gh, gk, ga), (ph, pk, pa, pf) = leg_chain(sub, leg)
-    ankle_target = foot_target - (pf - pa)
+    axis = gh[:, :, 0]
+    longest = _hinge_reach(pk - ph, pa - pk, axis) * (1.0 - 1e-9)
+    heel = pa - pf
+    far = np.linalg.norm(foot_target + heel - ph, axis=-1) > longest
+    if far.any():
+        turn = _roll(foot_target[far], heel[far], ph[far], longest[far])
+        ga = ga.copy()
+        ga[far] = turn @ ga[far]
+        heel[far] = np.einsum("nij,nj->ni", turn, heel[far])
+    ankle_target = foot_target + heel
     _, d_want = _unit(ankle_target - ph)
-    flex = _hinge_angle(pk - ph, pa - pk, gh[:, :, 0], d_want)
-    bend = axis_angle_to_matrix(gh[:, :, 0] * flex[:, None])          # about the knee, world frame
+    flex = _hinge_angle(pk - ph, pa - pk, axis, d_want)
+    bend = axis_angle_to_matrix(axis * flex[:, None])                 # about the knee, world frame
     pa_bent = pk + np.einsum("nij,nj->ni", bend, pa - pk)
     swing = _rotation_between(pa_bent - ph, ankle_target - ph)        # about the hip, world frame
     gh_new = swing @ gh

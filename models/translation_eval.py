@@ -2,7 +2,7 @@
 
     python -m models.translation_eval [--pose models/gaip.onnx] [--translation models/translation.onnx]
            [--cache cache/corpus] [--splits val,holdout,crosslab] [--noise none|light|realistic|...]
-           [--json OUT] [--markdown] [--smooth SIGMA]
+           [--json OUT] [--markdown] [--smooth SIGMA] [--foot-lock on|off]
 
 Splits: val and crosslab of the corpus, and holdout = the train clips models/translation_data.py keeps
 out of translation training (the pose model trained on them). Each clip is solved by
@@ -13,7 +13,8 @@ fusion fed with the ground truth's own contacts and joints; its drift is what pl
 remove on that motion (the last column of --markdown). --noise re-synthesises the IMUs from the clip's motion
 with mocap_data.imu_realism (seeded per clip) instead of the cache's clean ones. --smooth: the engine's
 output smoothing, sigma in frames (default the engine's; 0: off); the keyed joints, and so the foot
-skating, are the smoothed ones, as in a bake.
+skating, are the smoothed ones, as in a bake. --foot-lock (default on, as in a bake): the legs the foot lock
+keys (gaip_blender.foot_lock); off scores the feet as the pose has them.
 """
 import argparse
 import json
@@ -86,10 +87,10 @@ def summarise(per_clip):
 
 
 def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("offline", "online"),
-                   realism=None, per_clip=None, smooth=None):
+                   realism=None, per_clip=None, smooth=None, foot_lock=True):
     """{split: {"offline": summary, "online": summary}}; per_clip (a list) collects every clip's row."""
     from gaip_mocap.gaip_blender.engine import Engine
-    engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True, smooth=smooth)
+    engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True, smooth=smooth, foot_lock=foot_lock)
     if engine.translation is None:
         raise SystemExit(f"{pose_onnx}: {engine.translation_note}")
     res = {}
@@ -139,17 +140,21 @@ def main(argv=None):
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--smooth", type=float, default=None, metavar="SIGMA",
                     help="output smoothing, sigma in frames (default: the engine's; 0: off)")
+    ap.add_argument("--foot-lock", choices=("on", "off"), default="on",
+                    help="lock planted feet by leg IK as a bake does (default on)")
     args = ap.parse_args(argv)
     if args.smooth is None:
         from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
         args.smooth = DEFAULT_SIGMA
     rows = []
     res = evaluate_cache(args.pose, args.translation, args.cache, args.splits.split(","), args.modes.split(","),
-                         Realism.parse(args.noise), rows, args.smooth)
+                         Realism.parse(args.noise), rows, args.smooth,
+                         args.foot_lock == "on")
     print(markdown(res))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"noise": args.noise, "smooth": args.smooth, "summary": res,
+        args.json.write_text(json.dumps({"noise": args.noise, "smooth": args.smooth,
+                                         "foot_lock": args.foot_lock == "on", "summary": res,
                                          "per_clip": rows}, indent=1))
         print(f"wrote {args.json}")
     return 0

@@ -43,7 +43,8 @@ def armature_target_items(self, context):
 def run_bake(op, context, paths, bvh_dir=None):
     """Shared by the import and batch operators: bake, progress, report. Returns the operator set."""
     try:
-        engine = baking.get_engine(baking.preferred_model(op.model_path), smooth=op.smoothing)
+        engine = baking.get_engine(baking.preferred_model(op.model_path), smooth=op.smoothing,
+                                   foot_lock=op.foot_lock)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
@@ -96,6 +97,9 @@ class BakeSettings:
     smoothing: bpy.props.FloatProperty(name="Smoothing", default=DEFAULT_SIGMA, min=0.0, max=5.0, step=25,
                                        description="Gaussian over time on the solved pose, sigma in frames "
                                                    "(0: the network's raw output)")
+    foot_lock: bpy.props.BoolProperty(name="Foot lock", default=True,
+                                      description="Keep a foot that is on the ground where it landed, by turning "
+                                                  "hip and knee (with root translation only)")
 
     def draw_settings(self, layout):
         layout.prop(self, "mode", expand=False)
@@ -107,6 +111,7 @@ class BakeSettings:
         layout.prop(self, "translation")
         if self.translation == 'ON':
             layout.prop(self, "floor")
+            layout.prop(self, "foot_lock")
 
 
 class GAIP_OT_import_imu_take(BakeSettings, bpy.types.Operator, ImportHelper):

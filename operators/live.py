@@ -70,6 +70,10 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
                                        description="Gaussian over time on the live pose and the re-solves, sigma "
                                        "in frames (0: the network's raw output; no added latency; applies from the "
                                        "next connect)")
+    foot_lock: bpy.props.BoolProperty(name="Foot lock", default=True,
+                                      description="Keep a foot that is on the ground where it landed, by turning "
+                                                  "hip and knee (with root translation; applies from the next "
+                                                  "connect and to re-solves)")
     takes_dir: bpy.props.StringProperty(name="Takes folder", subtype='DIR_PATH',
                                         description="Where takes are written (empty: the preferences' take folder, "
                                         "else gaip_takes beside the .blend, or in Blender's user data folder "
@@ -143,7 +147,8 @@ class GAIP_OT_live_connect(bpy.types.Operator):
             return {'CANCELLED'}
         engine = None
         try:
-            engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing)
+            engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing,
+                                       foot_lock=s.foot_lock)
         except GaipError as exc:
             self.report({'WARNING'}, f"live preview is off (recording still works): {exc}")
         sess = LiveSession(specs, engine=engine)
@@ -394,7 +399,8 @@ def rebake(op, context, mode):
         return {'CANCELLED'}
     s = settings(context)
     try:
-        engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing)
+        engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing,
+                                   foot_lock=s.foot_lock)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}

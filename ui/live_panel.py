@@ -81,6 +81,7 @@ class GAIP_PT_live(bpy.types.Panel):
         row.prop(s, "translation", text="Root")
         if s.translation == 'ON':
             row.prop(s, "floor", text="", icon='VIEW_PERSPECTIVE', toggle=True)
+            row.prop(s, "foot_lock", text="", icon='LOCKED', toggle=True)
         row = layout.row(align=True)
         if sess is None:
             row.operator("gaip.live_connect", icon='PLUGIN')

@@ -2,7 +2,7 @@
 
   python -m gaip_blender bake INPUT... --out takes.blend [--mode online|offline] [--armature NAME|new]
          [--bvh-dir DIR] [--fbx-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
-         [--translation on|off|inplace] [--floor] [--smooth SIGMA]
+         [--translation on|off|inplace] [--floor] [--smooth SIGMA] [--foot-lock on|off]
 
 INPUT: IMU files (.gtake, DIP-IMU .pkl, Xsens .mvnx, .csv) or folders searched for them. Each file
 becomes one Action named after it (its file name without extension) on one armature: `new` (default)
@@ -18,6 +18,8 @@ meanwhile (blender/blend_file.py). --translation (default on): on = the root mov
 inplace = the root's location keyed at its rest position, off = no location keys. --floor keeps the
 feet at or above the rest pose's floor (off by default: heights come from the estimate). --smooth sets
 the output smoothing (a Gaussian of SIGMA frames over time on the pose; 0: the network's raw output).
+--foot-lock (default on) keeps each foot the contact head puts on the ground where it landed, by IK of hip
+and knee, whenever the root is translated (gaip_blender.foot_lock); off keys the legs as the pose has them.
 """
 import sys
 import time
@@ -27,6 +29,7 @@ from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.importers import formats
 from gaip_mocap.gaip_blender.root_motion import KEY_MODES
 
+from .foot_lock_option import add_foot_lock_argument, foot_lock_of
 from .smooth_option import add_smooth_argument
 
 
@@ -49,6 +52,7 @@ def add_arguments(parser):
     parser.add_argument("--floor", action="store_true",
                         help="keep the feet at or above the floor (default: heights from the estimate)")
     add_smooth_argument(parser)
+    add_foot_lock_argument(parser)
     parser.add_argument("--lock-timeout", type=float, default=120.0, metavar="SECONDS",
                         help="how long to wait for other writers of --out (default 120); after that the baked "
                              "takes are saved beside it and the run fails, naming that file")
@@ -104,7 +108,8 @@ def run(args):
         synced = blend_file.open_blend(args.out, lock_timeout)
         if args.out.is_file():
             print(f"opened {args.out} (adding to it)")
-        engine = baking.get_engine(args.model, threads=args.threads, smooth=getattr(args, "smooth", None))
+        engine = baking.get_engine(args.model, threads=args.threads, smooth=getattr(args, "smooth", None),
+                                     foot_lock=foot_lock_of(args))
         scene = bpy.context.scene
         target = baking.NEW if args.armature == "new" else args.armature
         n = len(paths)

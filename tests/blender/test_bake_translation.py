@@ -176,3 +176,46 @@ def test_retargeting_carries_the_path_scaled_to_the_rig(extension, shipped_engin
     size = plan.scale * np.linalg.norm(np.array(rig.matrix_world.to_3x3())[:, 0])  # rig units -> metres too
     assert smpl_travel > 2.0 and rig_travel == pytest.approx(size * smpl_travel, rel=1e-3)
     assert abs(size - 1.0) > 0.05                                       # the rig's legs differ from SMPL's
+
+
+def _held_frames(path):
+    """(T,2) bool: the frames on which the foot lock holds each foot on its spot (eased in), replayed
+    from the unlocked solve's pose, root and contacts."""
+    fl = ext.gaip_blender.foot_lock
+    rec = ext.gaip_blender.importers.load_imu_file(path)
+    free = ext.blender.baking.get_engine(None, foot_lock=False).solve(rec.require_calibrated(), rec.acc, rec.valid)
+    feet = fl.free_feet_world(free.pose.astype(np.float64), free.trans)
+    state, held = fl.LockState(), np.zeros((len(feet), 2), bool)
+    for t in range(len(feet)):
+        state.step(feet[t], free.contact[t])
+        held[t] = [state.locked[f] and state.age[f] > state.ease_frames for f in range(2)]
+    return held
+
+
+def test_every_foot_the_lock_holds_stands_still_in_the_scene(walk_baked, shipped_engine):
+    """Both feet, the one the root fusion cannot plant in double support included: the evaluated foot
+    bones do not move while the lock holds them (the lock is on by default)."""
+    _, solved, heads = walk_baked
+    held = _held_frames(WALK)
+    assert held.mean() > 0.3 and (held.all(axis=1)).any()               # a walk: double support too
+    step = np.linalg.norm(np.diff(heads[:, 1:], axis=0), axis=-1)         # (T-1,2) per frame, metres
+    still = held[1:] & held[:-1]
+    assert step[still].max() < MM, step[still].max()
+    assert step[~still].mean() > 5 * MM                                   # the others do move
+
+
+def test_the_foot_lock_setting_reaches_the_keys(extension, shipped_engine):
+    """Bake > Foot lock off keys the legs as the pose has them (checked against the engine without it)."""
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    assert bpy.ops.gaip.import_imu_take(filepath=str(WALK), mode='OFFLINE', target='__NEW__',
+                                        foot_lock=False) == {'FINISHED'}
+    obj = bpy.context.view_layer.objects.active
+    free = ext.gaip_blender.take_solve.solve_take(WALK, ext.blender.baking.get_engine(None, foot_lock=False),
+                                                  "offline")
+    frames = range(1, len(free) + 1)
+    heads = np.array([world_heads(obj, ("Pelvis",) + FEET, f) for f in frames])
+    rel = ext.gaip_blender.fk.root_relative_joints
+    feet = (REST_OFFSETS[0] + free.trans)[:, None] + rel(free.pose)[:, list(root_motion.FOOT_JOINTS)]
+    assert np.abs(heads[:, 1:] - feet @ SMPL_TO_BLENDER.T).max() < MM
+    locked = ext.gaip_blender.take_solve.solve_take(WALK, shipped_engine, "offline")
+    assert np.abs(rel(locked.pose) - rel(free.pose)).max() > 0.01        # the check can tell them apart

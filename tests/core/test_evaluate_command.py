@@ -47,7 +47,8 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
     assert rc == 0
     res = json.loads(out.read_text())
     assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence", "baselines",
-                        "translation", "smooth", "truth_jitter"}
+                        "translation", "smooth", "truth_jitter", "foot_lock"}
+    assert res["foot_lock"] is False       # the tiny model has no root translation: nothing to lock
     assert res["mode"] == "offline" and res["sequences"] == 2 and res["frames"] == 160
     assert res["smooth"] == Engine(*tiny_model).smooth > 0
     want = [jitter_of_positions(joint_positions(t[2]), 60.0) / 100 for t in (a, b)]

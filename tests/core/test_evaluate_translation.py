@@ -46,3 +46,23 @@ def test_without_a_translation_model_only_the_baselines_are_scored(tmp_path, tin
     assert res["baselines"]["inplace"]["drift_pct"]["mean"] > 90      # a walk that stays put drifts by its length
     assert "no translation model" in res["translation"]["note"]
     assert np.isfinite(res["per_sequence"][0]["baselines"]["acc_integration"]["root_err_cm"])
+
+
+def test_the_foot_lock_is_what_is_scored_and_the_json_says_so(tmp_path):
+    """On the walk, the locked feet skate less than the pose's own; the pose figures are the engine's
+    locked (or unlocked) pose scored by the metrics module."""
+    from gaip_mocap.mocap_data.metrics import sequence_metrics
+    rec = load_imu_file(WALK)
+    res = {}
+    for lock in ("on", "off"):
+        out = tmp_path / f"{lock}.json"
+        assert main(["evaluate", "--model", str(SHIPPED), "--source", str(WALK), "--foot-lock", lock,
+                     "--json", str(out)]) == 0
+        res[lock] = json.loads(out.read_text())
+        pose = Engine(SHIPPED, foot_lock=lock == "on").solve(rec.require_calibrated(), rec.acc, rec.valid).pose
+        want = sequence_metrics(pose, rec.gt_pose)
+        assert res[lock]["per_sequence"][0]["ang_deg"] == pytest.approx(want["ang_deg"], rel=1e-5)
+    assert res["on"]["foot_lock"] is True and res["off"]["foot_lock"] is False
+    skate = {k: r["metrics"]["foot_skate_cm_s"]["mean"] for k, r in res.items()}
+    assert skate["on"] < skate["off"] - 1.0
+    assert res["on"]["metrics"]["drift_pct"]["mean"] == pytest.approx(res["off"]["metrics"]["drift_pct"]["mean"])

@@ -54,26 +54,47 @@ def test_reach_puts_the_foot_on_the_target_and_leaves_the_rest_alone():
         assert np.abs(after[:, foot] - before[:, foot]).max() > 0.02
 
 
-def test_an_unreachable_target_stretches_the_knee_hinge_fully_towards_it():
+def _longest(pose, leg):
+    """The longest hip-ankle distance the knee's hinge (its parent's x axis) allows, sampled."""
+    (_, gh, _, _), (ph, pk, pa, _) = fl.leg_chain(pose, leg)
+    angles = np.linspace(-np.pi, np.pi, 20001)
+    return np.array([np.linalg.norm((pk - ph)[i] + np.einsum("kij,j->ki", axis_angle_to_matrix(
+        gh[i, :, 0] * angles[:, None]), (pa - pk)[i]), axis=-1).max() for i in range(len(pose))])
+
+
+def test_a_target_past_the_straight_leg_lifts_the_heel_to_reach_it():
+    pose = walking_pose(5)
+    leg, (hip, knee, ankle, foot) = 0, fl.LEGS[0]
+    before = root_relative_joints(pose)
+    longest = _longest(pose, leg)
+    # the foot where it would be with the ankle 3 cm past the straightened leg: reachable only on the toes
+    away = before[:, ankle] - before[:, hip]
+    far = before[:, hip] + away / np.linalg.norm(away, axis=-1, keepdims=True) * (longest + 0.03)[:, None] \
+        + before[:, foot] - before[:, ankle]
+    out = pose.copy()
+    fl.reach(out, leg, far, np.arange(5))
+    after = root_relative_joints(out)
+    np.testing.assert_allclose(after[:, foot], far, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(after[:, ankle] - after[:, hip], axis=-1), longest, atol=1e-6)
+    heel_before, heel_after = before[:, ankle] - before[:, foot], after[:, ankle] - after[:, foot]
+    np.testing.assert_allclose(np.linalg.norm(heel_after, axis=-1), np.linalg.norm(heel_before, axis=-1), atol=1e-9)
+    assert (np.linalg.norm(heel_after - heel_before, axis=-1) > 0.01).all()   # the foot rolled
+
+
+def test_an_unreachable_target_points_the_straight_leg_and_the_foot_at_it():
     pose = walking_pose(5)
     leg, (hip, knee, ankle, foot) = 0, fl.LEGS[0]
     before = root_relative_joints(pose)
     far = before[:, hip] + np.array([0.0, -5.0, 0.0])
-    (_, gh, _, _), (ph, pk, pa, _) = fl.leg_chain(pose, leg)
     out = pose.copy()
     fl.reach(out, leg, far, np.arange(5))
     after = root_relative_joints(out)
     reached = np.linalg.norm(after[:, ankle] - after[:, hip], axis=-1)
-    # the longest the knee's hinge (its parent's x axis) can make the leg, sampled
-    angles = np.linspace(-np.pi, np.pi, 20001)
-    axis = gh[:, :, 0]
-    longest = [np.linalg.norm((pk - ph)[i] + np.einsum("kij,j->ki", axis_angle_to_matrix(
-        axis[i] * angles[:, None]), (pa - pk)[i]), axis=-1).max() for i in range(5)]
-    np.testing.assert_allclose(reached, longest, atol=1e-6)
-    ankle_target = far - (before[:, foot] - before[:, ankle])      # the ankle keeps its world orientation
-    to_target, reach_dir = ankle_target - after[:, hip], after[:, ankle] - after[:, hip]
-    cos = np.einsum("ni,ni->n", to_target, reach_dir) / np.linalg.norm(to_target, axis=-1) / reached
-    np.testing.assert_allclose(cos, 1.0, atol=1e-9)          # and pointing at it
+    np.testing.assert_allclose(reached, _longest(pose, leg), atol=1e-6)     # the hinge stretched fully
+    down = np.array([0.0, -1.0, 0.0])
+    for a, b in ((hip, ankle), (ankle, foot)):                                # leg, then foot, at the target
+        d = after[:, b] - after[:, a]
+        np.testing.assert_allclose(d / np.linalg.norm(d, axis=-1, keepdims=True), np.tile(down, (5, 1)), atol=1e-6)
 
 
 def sliding_take(num=120, seed=0, slide=0.001):

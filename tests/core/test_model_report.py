@@ -70,6 +70,11 @@ def test_a_cell_is_reused_only_when_newer_than_its_model_and_made_with_the_same_
     off.write_text(json.dumps({"mode": "offline"}))
     assert MR.reusable(off, model, "offline", True, 0.0) and MR.reusable(off, model, "offline", False, 0.0)
     assert not MR.reusable(off, model, "offline", True, 1.5)
+    assert not MR.reusable(off, model, "offline", True, 0.0, foot_lock=True)   # written before the lock: none
+    off.write_text(json.dumps({"mode": "offline", "foot_lock": True}))
+    assert MR.reusable(off, model, "offline", True, 0.0, foot_lock=True)
+    assert not MR.reusable(off, model, "offline", True, 0.0)                   # the default is off
+    off.write_text(json.dumps({"mode": "offline"}))
     os.utime(model, None)  # the model is newer than its cells: everything is recomputed
     os.utime(off, (1000, 1000))
     assert not MR.reusable(off, model, "offline", True, 0.0)
