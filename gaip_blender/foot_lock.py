@@ -16,14 +16,15 @@ the leg cannot reach slides as little as a straight leg allows.
 """
 import numpy as np
 
-from .rotations import axis_angle_to_matrix
 from .skeleton import REST_OFFSETS
 
 LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))  # (hip, knee, ankle, foot) of the left and the right leg
 DEFAULT_ON, DEFAULT_OFF = 0.9, 0.5
-DEFAULT_MAX_SLIDE = 0.2   # metres
-DEFAULT_RELEASE = 6       # frames (0.1 s at 60 fps) to ease a released foot back to the pose
-DEFAULT_EASE = 4          # frames to ease a landing foot onto its spot
+# chosen on the selection splits (val, HDM05 actor bd): the smallest angle cost with foot skating <= 2
+# cm/s on both (docs/results.md, "Foot lock")
+DEFAULT_MAX_SLIDE = 0.1   # metres
+DEFAULT_RELEASE = 4       # frames to ease a released foot back to the pose
+DEFAULT_EASE = 2          # frames to ease a landing foot onto its spot
 _OFF = np.asarray(REST_OFFSETS, np.float64)
 
 
@@ -32,19 +33,32 @@ def check_thresholds(on, off):
         raise ValueError(f"foot lock needs 0 <= off < on <= 1, got on={on}, off={off}")
 
 
-def leg_chain(pose, leg):
-    """pose (N,24,3,3) local rotations -> globals (G_pelvis, G_hip, G_knee, G_ankle) (N,3,3) each and
-    root-relative world-oriented positions (hip, knee, ankle, foot) (N,3) each of one leg."""
-    hip, knee, ankle, foot = LEGS[leg]
-    g0 = pose[:, 0]
-    gh = g0 @ pose[:, hip]
-    gk = gh @ pose[:, knee]
-    ga = gk @ pose[:, ankle]
-    ph = g0 @ _OFF[hip]
-    pk = ph + gh @ _OFF[knee]
-    pa = pk + gk @ _OFF[ankle]
-    pf = pa + ga @ _OFF[foot]
+_J = np.array(LEGS)  # (2,4) joint indices per leg
+
+
+def _mv(m, v):
+    return (m @ v[..., None])[..., 0]
+
+
+def _chains(pose, rows, legs):
+    """pose (N,24,3,3), rows and legs (M,) -> globals (G_pelvis, G_hip, G_knee, G_ankle) (M,3,3) each and
+    root-relative world-oriented positions (hip, knee, ankle, foot) (M,3) each, one leg a row."""
+    hip, knee, ankle, foot = (_J[legs, k] for k in range(4))
+    g0 = pose[rows, 0]
+    gh = g0 @ pose[rows, hip]
+    gk = gh @ pose[rows, knee]
+    ga = gk @ pose[rows, ankle]
+    ph = _mv(g0, _OFF[hip])
+    pk = ph + _mv(gh, _OFF[knee])
+    pa = pk + _mv(gk, _OFF[ankle])
+    pf = pa + _mv(ga, _OFF[foot])
     return (g0, gh, gk, ga), (ph, pk, pa, pf)
+
+
+def leg_chain(pose, leg):
+    """_chains of one leg over every frame of pose (N,24,3,3)."""
+    n = len(pose)
+    return _chains(pose, np.arange(n), np.full(n, leg))
 
 
 def _unit(v):
@@ -52,29 +66,54 @@ def _unit(v):
     return v / np.maximum(n, 1e-12), n[..., 0]
 
 
+def _rodrigues(axis, angle):
+    """(M,3,3) rotations by angle (M,) about unit axes (M,3): c I + s [k]x + (1 - c) k k^T."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = (1.0 - c)[:, None, None] * axis[:, :, None] * axis[:, None, :]
+    for i in range(3):
+        out[:, i, i] += c
+    x, y, z = (s * axis[:, i] for i in range(3))
+    out[:, 0, 1] -= z
+    out[:, 0, 2] += y
+    out[:, 1, 0] += z
+    out[:, 1, 2] -= x
+    out[:, 2, 0] -= y
+    out[:, 2, 1] += x
+    return out
+
+
 def _rotation_between(a, b):
-    """(N,3,3) minimal rotations taking directions a to b (N,3)."""
+    """(M,3,3) minimal rotations taking directions a to b (M,3)."""
     ua, _ = _unit(a)
     ub, _ = _unit(b)
-    axis = np.cross(ua, ub)
-    s = np.linalg.norm(axis, axis=-1)
-    angle = np.arctan2(s, np.einsum("ni,ni->n", ua, ub))
-    return axis_angle_to_matrix(axis / np.maximum(s, 1e-12)[:, None] * np.where(s > 1e-12, angle, 0.0)[:, None])
+    axis, s = _unit(_cross(ua, ub))
+    return _rodrigues(axis, np.arctan2(s, np.einsum("ni,ni->n", ua, ub)))
+
+
+def _dot(a, b):
+    return np.einsum("ni,ni->n", a, b)
+
+
+def _cross(a, b):
+    """Row-wise cross product of (M,3) arrays (np.cross is several times slower on a few rows)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def _hinge_terms(u, v, n):
     """|u + R(angle) v|^2 = |u|^2 + |v|^2 + 2 (p cos + q sin + c) for a turn of v about unit axes n."""
-    un, nv = np.einsum("ni,ni->n", u, n), np.einsum("ni,ni->n", n, v)
-    p = np.einsum("ni,ni->n", u, v) - un * nv
-    q = np.einsum("ni,ni->n", u, np.cross(n, v))
-    return p, q, un * nv
+    un, nv = _dot(u, n), _dot(n, v)
+    return _dot(u, v) - un * nv, _dot(u, _cross(n, v)), un * nv
 
 
-def _hinge_angle(u, v, n, d):
-    """(N,) the angle about unit axes n (N,3) to turn v (N,3) so that |u + R(angle) v| = d, the smaller
-    of the two solutions (as close as the hinge allows when d is out of reach)."""
-    p, q, c = _hinge_terms(u, v, n)
-    want = 0.5 * (d * d - np.einsum("ni,ni->n", u, u) - np.einsum("ni,ni->n", v, v)) - c
+def _hinge_angle(terms, uu_vv, d):
+    """(M,) the angle about the hinge of `terms` (_hinge_terms(u, v, n)) that makes |u + R(angle) v| = d
+    (uu_vv = |u|^2 + |v|^2), the smaller of the two solutions (as close as the hinge allows out of reach)."""
+    p, q, c = terms
+    want = 0.5 * (d * d - uu_vv) - c
     m = np.maximum(np.hypot(p, q), 1e-12)
     phi, alpha = np.arctan2(q, p), np.arccos(np.clip(want / m, -1.0, 1.0))
     wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi
@@ -82,61 +121,59 @@ def _hinge_angle(u, v, n, d):
     return np.where(np.abs(a) <= np.abs(b), a, b)
 
 
-def _hinge_reach(u, v, n):
-    """(N,) the longest |u + R(angle) v| the hinge allows."""
-    p, q, c = _hinge_terms(u, v, n)
-    sq = np.einsum("ni,ni->n", u, u) + np.einsum("ni,ni->n", v, v) + 2.0 * (np.hypot(p, q) + c)
-    return np.sqrt(np.maximum(sq, 0.0))
+def _hinge_reach(terms, uu_vv):
+    """(M,) the longest |u + R(angle) v| the hinge of `terms` allows."""
+    p, q, c = terms
+    return np.sqrt(np.maximum(uu_vv + 2.0 * (np.hypot(p, q) + c), 0.0))
 
 
-def _roll(foot_target, heel, hip, longest, iterations=30):
-    """(N,3,3) rotations of the foot about its toe-base spot that bring the ankle (foot_target + heel,
-    heel = ankle - foot) within `longest` of the hip: the heel lifts, as at the end of a stance, by the
-    least angle that does it (bisection; turned all the way towards the hip when even that is short)."""
+def _roll(foot_target, heel, hip, longest):
+    """(M,3,3) rotations of the foot about its toe-base spot that bring the ankle (foot_target + heel,
+    heel = ankle - foot) to `longest` from the hip: the heel lifts, as at the end of a stance, by the least
+    angle that does it (turned all the way towards the hip when even that is short). Turning the heel by
+    t towards w = hip - foot gives |ankle - hip|^2 = |w|^2 + |heel|^2 - 2 |w| |heel| cos(angle0 - t)."""
     to_hip = hip - foot_target
-    axis, s = _unit(np.cross(heel, to_hip))
-    full = np.arctan2(s, np.einsum("ni,ni->n", heel, to_hip))
-    lo, hi = np.zeros(len(heel)), full.copy()
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        turned = np.einsum("nij,nj->ni", axis_angle_to_matrix(axis * mid[:, None]), heel)
-        short = np.linalg.norm(foot_target + turned - hip, axis=-1) <= longest
-        hi, lo = np.where(short, mid, hi), np.where(short, lo, mid)
-    return axis_angle_to_matrix(axis * hi[:, None])
+    axis, s = _unit(_cross(heel, to_hip))
+    w, h = np.linalg.norm(to_hip, axis=-1), np.linalg.norm(heel, axis=-1)
+    start = np.arctan2(s, _dot(heel, to_hip))
+    cos = np.clip((w * w + h * h - longest * longest) / np.maximum(2 * w * h, 1e-12), -1.0, 1.0)
+    return _rodrigues(axis, np.clip(start - np.arccos(cos), 0.0, start))
 
 
-def reach(pose, leg, foot_target, rows):
-    """Two-bone IK in place: for the frames `rows` of pose (N,24,3,3) float64, turn the leg's hip and knee
-    so its foot joint lands on foot_target (len(rows),3) (root-relative, world-oriented). The knee only
-    flexes about its parent's x axis (SMPL's flexion axis), so it never swings sideways; then the hip turns
-    the leg onto the target. The ankle keeps its world orientation, unless the target is further than
-    the straightened leg reaches: then the foot rolls about the toe base (the heel lifts) just enough."""
+def _reach_rows(pose, rows, legs, foot_target):
+    """Two-bone IK in place on pose (N,24,3,3) float64: for each (row, leg), turn hip and knee so the foot
+    joint lands on foot_target (M,3) (root-relative, world-oriented). The knee only flexes about its
+    parent's x axis (SMPL's flexion axis), so it never swings sideways; then the hip turns the leg onto
+    the target. The ankle keeps its world orientation, unless the target is further than the straightened
+    leg reaches: then the foot rolls about the toe base (the heel lifts) just enough."""
     if not len(rows):
         return
-    hip, knee, ankle, _ = LEGS[leg]
-    sub = pose[rows]
-    (g0, gh, gk, ga), (ph, pk, pa, pf) = leg_chain(sub, leg)
+    hip, knee, ankle = (_J[legs, k] for k in range(3))
+    (g0, gh, gk, ga), (ph, pk, pa, pf) = _chains(pose, rows, legs)
     axis = gh[:, :, 0]
-    longest = _hinge_reach(pk - ph, pa - pk, axis) * (1.0 - 1e-9)
+    thigh, shin = pk - ph, pa - pk
+    terms, uu_vv = _hinge_terms(thigh, shin, axis), _dot(thigh, thigh) + _dot(shin, shin)
+    longest = _hinge_reach(terms, uu_vv) * (1.0 - 1e-9)
     heel = pa - pf
     far = np.linalg.norm(foot_target + heel - ph, axis=-1) > longest
     if far.any():
         turn = _roll(foot_target[far], heel[far], ph[far], longest[far])
-        ga = ga.copy()
         ga[far] = turn @ ga[far]
-        heel[far] = np.einsum("nij,nj->ni", turn, heel[far])
+        heel[far] = _mv(turn, heel[far])
     ankle_target = foot_target + heel
-    _, d_want = _unit(ankle_target - ph)
-    flex = _hinge_angle(pk - ph, pa - pk, axis, d_want)
-    bend = axis_angle_to_matrix(axis * flex[:, None])                 # about the knee, world frame
-    pa_bent = pk + np.einsum("nij,nj->ni", bend, pa - pk)
-    swing = _rotation_between(pa_bent - ph, ankle_target - ph)        # about the hip, world frame
+    bend = _rodrigues(axis, _hinge_angle(terms, uu_vv, np.linalg.norm(ankle_target - ph, axis=-1)))
+    swing = _rotation_between(pk + _mv(bend, shin) - ph, ankle_target - ph)   # about the hip, world frame
     gh_new = swing @ gh
     gk_new = swing @ bend @ gk
-    sub[:, hip] = np.swapaxes(g0, -1, -2) @ gh_new
-    sub[:, knee] = np.swapaxes(gh_new, -1, -2) @ gk_new
-    sub[:, ankle] = np.swapaxes(gk_new, -1, -2) @ ga
-    pose[rows] = sub
+    pose[rows, hip] = np.swapaxes(g0, -1, -2) @ gh_new
+    pose[rows, knee] = np.swapaxes(gh_new, -1, -2) @ gk_new
+    pose[rows, ankle] = np.swapaxes(gk_new, -1, -2) @ ga
+
+
+def reach(pose, leg, foot_target, rows):
+    """_reach_rows for one leg on the frames `rows`."""
+    rows = np.asarray(rows)
+    _reach_rows(pose, rows, np.full(len(rows), leg), np.asarray(foot_target, np.float64))
 
 
 def _ease(x):
@@ -201,18 +238,21 @@ class LockState:
         return targets, active
 
 
+def _pelvis(trans):
+    return _OFF[0] + np.asarray(trans, np.float64).reshape(-1, 3)
+
+
 def _apply(pose, trans, targets, active):
     """IK every active foot to its world target; pose (N,24,3,3) float64 is changed in place."""
-    pelvis = _OFF[0] + np.asarray(trans, np.float64).reshape(-1, 3)
-    for leg in range(2):
-        rows = np.flatnonzero(active[:, leg])
-        reach(pose, leg, targets[rows, leg] - pelvis[rows], rows)
+    rows, legs = np.nonzero(active)
+    _reach_rows(pose, rows, legs, targets[rows, legs] - _pelvis(trans)[rows])
 
 
 def free_feet_world(pose, trans):
     """(N,2,3) world positions of the two foot joints of pose (N,24,3,3) with SMPL trans (N,3)."""
-    pelvis = _OFF[0] + np.asarray(trans, np.float64).reshape(-1, 3)
-    return np.stack([leg_chain(pose, leg)[1][3] for leg in range(2)], axis=1) + pelvis[:, None]
+    n = len(pose)
+    feet = _chains(pose, np.repeat(np.arange(n), 2), np.tile([0, 1], n))[1][3].reshape(n, 2, 3)
+    return feet + _pelvis(trans)[:, None]
 
 
 def lock_take(pose, trans, contact, **settings):
