@@ -25,7 +25,8 @@ def rows_for_clip(engine, clip):
     off, on = engine.solve(ori, acc), engine.solve(ori, acc, mode="online")
 
     def fused(contact, velocity, root_joints, keyed):
-        trans = RM.take_translation(contact, velocity, root_joints, engine.fps, False, tm.low, tm.high, tm.foot_weight)
+        trans = RM.take_translation(contact, velocity, root_joints, engine.fps, False, tm.low, tm.high, tm.foot_weight,
+                                    tm.stride_gain)
         trans = RM.planted(trans, contact, keyed, root_joints, tm.low, tm.high, tm.foot_weight)
         return TM.sequence_metrics(trans, keyed, true, engine.fps)["foot_skate_cm_s"]
 

@@ -126,7 +126,7 @@ class Engine:
         trans = None
         if tm is not None:
             trans = root_motion.take_translation(contact, velocity, root_joints, self.fps, floor, tm.low, tm.high,
-                                                 tm.foot_weight)
+                                                 tm.foot_weight, tm.stride_gain)
             if joints is not root_joints:  # a blended or smoothed pose is keyed: plant its feet (plant_offset)
                 trans = root_motion.planted(trans, contact, joints, root_joints, tm.low, tm.high, tm.foot_weight,
                                             floor)
@@ -245,7 +245,7 @@ class OnlineStream:
         self.translation = engine.translation if translation else None
         tm = self.translation
         self.tracker = None if tm is None else root_motion.RootTracker(engine.fps, floor, tm.low, tm.high,
-                                                                       tm.foot_weight)
+                                                                       tm.foot_weight, tm.stride_gain)
         self.holder = SampleHolder()
         self.blend = StreamBlend() if engine.online_blend else None
         self.smooth = StreamSmooth(engine.smooth) if engine.smooth else None

@@ -10,7 +10,10 @@ low), 0, 1) and the root velocity is  w * v_foot + (1 - w) * velocity  (TransPos
 docs/references.md#root-translation; TransPose's foot_weight is 1). At w = 1 the planted foot's world
 position does not move at all, vertically too: stairs, sitting down and standing up come from the
 foot, jumps from the velocity branch; a foot_weight under 1 lets the velocity branch correct the
-stride (less drift) at the price of a planted foot sliding by that share of the difference. Nothing clamps to a floor
+stride (less drift) at the price of a planted foot sliding by that share of the difference. `stride_gain`
+scales the foot's share,  w * stride_gain * v_foot: the root then travels that much further per step
+than the pose's own legs carry it (chosen on training walks, where the estimate under-travels otherwise;
+the foot lock, gaip_blender.foot_lock, keeps the feet planted regardless). Nothing clamps to a floor
 unless asked (`floor=True`: the lowest foot joint is kept at or above the rest pose's floor).
 
 Positions follow SMPL's `trans`: the pelvis' world position is REST_OFFSETS[0] + trans. A take starts
@@ -28,6 +31,7 @@ FOOT_JOINTS = (10, 11)          # left_foot, right_foot (toe bases): the contact
 LOWEST_JOINTS = (7, 8, 10, 11)  # ankles and feet: what stands on the floor
 DEFAULT_LOW, DEFAULT_HIGH = 0.5, 0.9
 DEFAULT_FOOT_WEIGHT = 1.0
+DEFAULT_STRIDE_GAIN = 1.0
 FLOOR_Y = float(rest_joints()[list(LOWEST_JOINTS), 1].min())  # rest pose floor height (SMPL y)
 PELVIS_Y = float(REST_OFFSETS[0][1])
 
@@ -50,7 +54,7 @@ def floor_height(joints):
 
 
 def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT_LOW, high=DEFAULT_HIGH,
-                   foot_weight=DEFAULT_FOOT_WEIGHT):
+                   foot_weight=DEFAULT_FOOT_WEIGHT, stride_gain=DEFAULT_STRIDE_GAIN):
     """(T,3) root velocity in m/s. contact (T,2), velocity (T,3), joints (T,24,3); prev_joints (24,3):
     the joints of the frame before the first (None: the first frame has no foot velocity, only the
     network's)."""
@@ -65,7 +69,7 @@ def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT
     w = foot_weight * contact_weight(contact[rows, side], low, high)
     if prev_joints is None and len(w):
         w[0] = 0.0
-    return w[:, None] * v_feet[rows, side] + (1.0 - w[:, None]) * velocity
+    return w[:, None] * stride_gain * v_feet[rows, side] + (1.0 - w[:, None]) * velocity
 
 
 def plant_offset(contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DEFAULT_HIGH,
@@ -106,13 +110,13 @@ def integrate(velocity, fps, start):
 
 
 def take_translation(contact, velocity, joints, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH,
-                     foot_weight=DEFAULT_FOOT_WEIGHT):
+                     foot_weight=DEFAULT_FOOT_WEIGHT, stride_gain=DEFAULT_STRIDE_GAIN):
     """trans (T,3) of a whole take (offline or the online outputs of a whole take)."""
     joints = np.asarray(joints, dtype=np.float64)
-    v = fused_velocity(contact, velocity, joints, fps, None, low, high, foot_weight)
+    v = fused_velocity(contact, velocity, joints, fps, None, low, high, foot_weight, stride_gain)
     if not floor:
         return integrate(v, fps, start_translation(joints[0]))
-    tracker = RootTracker(fps, floor=True, low=low, high=high, foot_weight=foot_weight)
+    tracker = RootTracker(fps, floor=True, low=low, high=high, foot_weight=foot_weight, stride_gain=stride_gain)
     return np.stack([tracker.step(c, vv, j) for c, vv, j in zip(contact, velocity, joints)]) if len(v) else v
 
 
@@ -121,9 +125,10 @@ class RootTracker:
     trans (3,). With floor=True the height never lets a foot joint sink below the floor, and the
     clamped height is what the next frame continues from."""
 
-    def __init__(self, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH, foot_weight=DEFAULT_FOOT_WEIGHT):
+    def __init__(self, fps, floor=False, low=DEFAULT_LOW, high=DEFAULT_HIGH, foot_weight=DEFAULT_FOOT_WEIGHT,
+                 stride_gain=DEFAULT_STRIDE_GAIN):
         self.fps, self.floor, self.low, self.high = float(fps), bool(floor), low, high
-        self.foot_weight = foot_weight
+        self.foot_weight, self.stride_gain = foot_weight, stride_gain
         self.reset()
 
     def reset(self):
@@ -139,7 +144,7 @@ class RootTracker:
                 pos[[0, 2]] = np.asarray(self.origin, dtype=np.float64)[[0, 2]]
         else:
             v = fused_velocity(np.asarray(contact)[None], np.asarray(velocity)[None], joints[None], self.fps,
-                               self.prev_joints, self.low, self.high, self.foot_weight)[0]
+                               self.prev_joints, self.low, self.high, self.foot_weight, self.stride_gain)[0]
             pos = self.position + v / self.fps
         if self.floor:
             pos[1] = max(pos[1], floor_height(joints[None])[0])

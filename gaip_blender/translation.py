@@ -4,7 +4,7 @@ pose graph, and where a pose model's card says which one belongs to it.
 A pose card names its translation graph with `"translation": {"onnx_file": "translation.onnx"}` (a
 path relative to the card's folder). A card without that key has no translation: takes bake in place
 (`find_translation` returns None and a note saying so). The translation card's own `fusion` block holds
-the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`).
+the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, and `stride_gain`, 1 when absent).
 
 Graph I/O (docs/dev-interfaces.md, "Translation graph"): inputs ori (B,T,6,3,3), acc (B,T,6,3) as the
 pose graph takes them and joints (B,T,24,3), the pose graph's `joints` output for the same frames;
@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import ModelError
 from .model_card import default_card_path, verify_model
-from .root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW
+from .root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 
 CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32", (None, None, 6, 3)),
                    "joints": ("float32", (None, None, 24, 3))}
@@ -38,9 +38,13 @@ class TranslationModel:
         self.low = float(fusion.get("low", DEFAULT_LOW))
         self.high = float(fusion.get("high", DEFAULT_HIGH))
         self.foot_weight = float(fusion.get("foot_weight", DEFAULT_FOOT_WEIGHT))
+        self.stride_gain = float(fusion.get("stride_gain", DEFAULT_STRIDE_GAIN))
         if not (0.0 <= self.low < self.high <= 1.0 and 0.0 <= self.foot_weight <= 1.0):
             raise ModelError(f"translation card of {self.path}: fusion needs 0 <= low < high <= 1 and "
                              f"0 <= foot_weight <= 1, got {self.low}, {self.high}, {self.foot_weight}")
+        if not 0.5 <= self.stride_gain <= 2.0:
+            raise ModelError(f"translation card of {self.path}: fusion.stride_gain must be within 0.5 .. 2, "
+                             f"got {self.stride_gain}")
         self.fps = float(self.card.get("fps", 60))
 
     def run(self, ori, acc, joints):

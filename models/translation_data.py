@@ -23,14 +23,17 @@ def is_holdout(clip):
     return str(clip.get("file", "")).startswith(HOLDOUT_PREFIXES)
 
 
-def prepare(clip, engine):
-    """Corpus clip dict -> the arrays of the module doc (engine: gaip_blender.engine.Engine)."""
+def prepare(clip, engine, keep_pose=False):
+    """Corpus clip dict -> the arrays of the module doc (engine: gaip_blender.engine.Engine); keep_pose
+    adds the solved pose ("pose") and the true one ("true_pose"), for the foot lock (translation_fusion)."""
     ori = np.ascontiguousarray(clip["ori"], dtype=np.float32)
     acc = np.ascontiguousarray(clip["acc"], dtype=np.float32)
     sol = engine.solve(ori, acc, mode="offline")
     true = np.asarray(clip["joints"], dtype=np.float64)
     out = {"ori": ori, "acc": acc, "joints": sol.joints,
            "contact": foot_contacts(true, FPS), "velocity": root_velocity(true, FPS), "true_joints": true}
+    if keep_pose:
+        out.update(pose=sol.pose, true_pose=clip["pose"])
     out = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in out.items()}
     out.update(id=clip.get("id", "?"), file=clip.get("file", ""), source=clip.get("source", ""))
     return out

@@ -3,6 +3,7 @@
     python -m models.translation_eval [--pose models/gaip.onnx] [--translation models/translation.onnx]
            [--cache cache/corpus] [--splits val,holdout,crosslab] [--noise none|light|realistic|...]
            [--json OUT] [--markdown] [--smooth SIGMA] [--foot-lock on|off] [--foot-weight W]
+           [--stride-gain G]
 
 Splits: val and crosslab of the corpus, and holdout = the train clips models/translation_data.py keeps
 out of translation training (the pose model trained on them). Each clip is solved by
@@ -87,7 +88,7 @@ def summarise(per_clip):
 
 
 def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("offline", "online"),
-                   realism=None, per_clip=None, smooth=None, foot_lock=True, foot_weight=None):
+                   realism=None, per_clip=None, smooth=None, foot_lock=True, foot_weight=None, stride_gain=None):
     """{split: {"offline": summary, "online": summary}}; per_clip (a list) collects every clip's row."""
     from gaip_mocap.gaip_blender.engine import Engine
     engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True, smooth=smooth, foot_lock=foot_lock)
@@ -95,6 +96,8 @@ def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("of
         raise SystemExit(f"{pose_onnx}: {engine.translation_note}")
     if foot_weight is not None:  # an experiment: the card's fusion weight overridden
         engine.translation.foot_weight = float(foot_weight)
+    if stride_gain is not None:
+        engine.translation.stride_gain = float(stride_gain)
     res = {}
     for split in splits:
         clips = split_clips(cache, split)
@@ -146,6 +149,8 @@ def main(argv=None):
                     help="lock planted feet by leg IK as a bake does (default on)")
     ap.add_argument("--foot-weight", type=float, default=None,
                     help="the fusion's foot_weight instead of the translation card's (an experiment)")
+    ap.add_argument("--stride-gain", type=float, default=None,
+                    help="the fusion's stride_gain instead of the translation card's (an experiment)")
     args = ap.parse_args(argv)
     if args.smooth is None:
         from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
@@ -153,13 +158,14 @@ def main(argv=None):
     rows = []
     res = evaluate_cache(args.pose, args.translation, args.cache, args.splits.split(","), args.modes.split(","),
                          Realism.parse(args.noise), rows, args.smooth,
-                         args.foot_lock == "on", args.foot_weight)
+                         args.foot_lock == "on", args.foot_weight, args.stride_gain)
     print(markdown(res))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"noise": args.noise, "smooth": args.smooth,
                                          "foot_lock": args.foot_lock == "on",
-                                         "foot_weight": args.foot_weight, "summary": res,
+                                         "foot_weight": args.foot_weight, "stride_gain": args.stride_gain,
+                                         "summary": res,
                                          "per_clip": rows}, indent=1))
         print(f"wrote {args.json}")
     return 0

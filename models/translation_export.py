@@ -1,7 +1,8 @@
 """Export a trained translation checkpoint to ONNX, write its card and link it from the pose card.
 
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
-           [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--cache DIR] [--no-metrics]
+           [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
+           [--no-metrics]
            [--no-link]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
@@ -13,7 +14,9 @@ the parity torch vs onnxruntime, and, unless --no-metrics, the figures of models
 (validation, held-out and cross-lab clips, offline and online, per activity, beside the baselines;
 with metrics.trained_on per split, and the cross-lab actors it did not train on as crosslab_report).
 --no-link leaves the pose card alone; otherwise it gains "translation": {"onnx_file", "sha256"}.
---foot-weight goes into the card's fusion block (choose it with python -m models.translation_fusion).
+--foot-weight and --stride-gain go into the card's fusion block (choose them with python -m
+models.translation_fusion; the metrics are then scored with them, as a bake runs: output smoothing and the
+foot lock at the engine's defaults).
 """
 import argparse
 import json
@@ -26,7 +29,7 @@ import numpy as np
 import torch
 
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
-from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW
+from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 
 from .export import OPSET, trained_on
 from .onnx_run import ort_session
@@ -111,6 +114,9 @@ def main(argv=None):
     ap.add_argument("--torch-graph", action="store_true", help="export TranslationGraph as it is (not the lean form)")
     ap.add_argument("--foot-weight", type=float, default=DEFAULT_FOOT_WEIGHT,
                     help="share of the planted foot's velocity at full contact (default 1: TransPose's fusion)")
+    ap.add_argument("--stride-gain", type=float, default=DEFAULT_STRIDE_GAIN,
+                    help="scale of the planted foot's velocity (default 1)")
+    ap.add_argument("--chosen-by", default=None, help="how foot_weight and stride_gain were chosen (for the card)")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     graph, st = load_checkpoint(args.checkpoint)
@@ -130,10 +136,11 @@ def main(argv=None):
                        "models/translation_net.py; docs/dev-interfaces.md",
         "bytes": out.stat().st_size, "io": IO_SPEC,
         "fusion": {"low": DEFAULT_LOW, "high": DEFAULT_HIGH, "foot_weight": args.foot_weight,
-                   "foot_weight_chosen_by": f"python -m models.translation_fusion --checkpoint {args.checkpoint} "
-                                            "(training split's walking/running clips: lowest drift with foot "
-                                            "skating <= 1 cm/s)" if args.foot_weight != DEFAULT_FOOT_WEIGHT
-                   else "TransPose's plain fusion"},
+                   "stride_gain": args.stride_gain,
+                   "foot_weight_chosen_by": args.chosen_by or (
+                       f"python -m models.translation_fusion --checkpoint {args.checkpoint} "
+                       "(training split's walking/running clips: lowest drift with foot skating <= 1 cm/s)"
+                       if args.foot_weight != DEFAULT_FOOT_WEIGHT else "TransPose's plain fusion")},
         "command": run.get("command"), "commit": run.get("git_commit"),
         "training": {"command": run.get("command"), "config": cfg, "config_path": run.get("config_path"),
                      "git_commit": run.get("git_commit"), "steps": st["step"],

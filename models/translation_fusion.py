@@ -1,7 +1,8 @@
-"""Choose the fusion's foot_weight (gaip_blender.root_motion) for a trained translation checkpoint.
+"""Choose the fusion's foot_weight and stride_gain (gaip_blender.root_motion) for a translation checkpoint.
 
     python -m models.translation_fusion --checkpoint runs/translation/best.pt [--cache cache/corpus]
            [--weights 1,0.95,0.9,0.85,0.8] [--max-skate 1.0] [--report-holdout]
+           [--foot-lock] [--max-angle-cost DEG] [--gains 1,1.04,1.08]
 
 On the walking and running clips of the training split (never the held-out, validation or cross-lab
 ones, which the figures are reported on), for each foot_weight: drift and foot skating of the fused
@@ -10,6 +11,12 @@ skating stays at or under --max-skate cm/s (a margin under the 2 cm/s target); 1
 fusion) when none does better. Pass it to models.translation_export --foot-weight. --report-holdout also
 prints the grid on the held-out walking and running clips (translation_data.HOLDOUT_PREFIXES), after the
 choice and without taking part in it: the trade between drift and skating where the figures are reported.
+--foot-lock scores the feet after gaip_blender.foot_lock (as a bake keys them: the lock plants what the
+fusion leaves sliding, so a lower weight may pay off) and adds its angle cost, the mean global joint angle
+error of the locked legs' pose minus the unlocked one's (mocap_data.metrics, degrees); the choice then
+also needs that cost at or under --max-angle-cost. --gains adds stride_gain to the grid (every weight with
+every gain; the choice is then a pair, passed to models.translation_export as --foot-weight and
+--stride-gain).
 """
 import argparse
 import sys
@@ -21,26 +28,50 @@ from gaip_mocap.gaip_blender import root_motion
 from gaip_mocap.mocap_data import translation_metrics as TM
 from gaip_mocap.mocap_data.activity import LOCOMOTION, activity_of
 
+from gaip_mocap.gaip_blender.fk import root_relative_joints
+from gaip_mocap.gaip_blender.foot_lock import lock_take
+from gaip_mocap.mocap_data.metrics import global_angle_errors
+
 from .data import read_cache
 from .translation_data import is_holdout, prepare
 from .translation_train import predict
 from .translation_export import load_checkpoint
 
 
-def grid(net, clips, weights, fps=60.0):
-    """{weight: aggregate metrics} of the fused trajectories of prepared clips."""
+def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,)):
+    """{weight: aggregate metrics} of the fused trajectories of prepared clips ({(weight, gain): ...} when
+    more than one gain); with lock (clips prepared with keep_pose) the feet are the foot lock's and
+    "angle_cost_deg" joins the metrics."""
     preds = [(c, *predict(net, c)) for c in clips]
     out = {}
-    for w in weights:
-        rows = [TM.sequence_metrics(root_motion.take_translation(contact, v, c["joints"], fps, foot_weight=w),
-                                    c["joints"], c["true_joints"], fps) for c, contact, v in preds]
-        out[w] = TM.aggregate(rows)
+    for w, g in [(w, g) for w in weights for g in gains]:
+        rows = []
+        for c, contact, v in preds:
+            trans = root_motion.take_translation(contact, v, c["joints"], fps, foot_weight=w, stride_gain=g)
+            if not lock:
+                rows.append(TM.sequence_metrics(trans, c["joints"], c["true_joints"], fps))
+                continue
+            locked = lock_take(c["pose"], trans, contact)
+            row = TM.sequence_metrics(trans, root_relative_joints(locked), c["true_joints"], fps)
+            row["angle_cost_deg"] = float(global_angle_errors(locked, c["true_pose"]).mean()
+                                          - global_angle_errors(c["pose"], c["true_pose"]).mean())
+            rows.append(row)
+        out[w if len(gains) == 1 else (w, g)] = TM.aggregate(rows, TM.KEYS + (("angle_cost_deg",) if lock else ()))
     return out
 
 
-def choose(results, max_skate):
-    ok = [w for w, a in results.items() if a["foot_skate_cm_s"] and a["foot_skate_cm_s"]["mean"] <= max_skate]
-    return min(ok, key=lambda w: results[w]["drift_pct"]["mean"]) if ok else 1.0
+def choose(results, max_skate, max_angle_cost=None):
+    ok = [w for w, a in results.items() if a["foot_skate_cm_s"] and a["foot_skate_cm_s"]["mean"] <= max_skate
+          and (max_angle_cost is None or a["angle_cost_deg"]["mean"] <= max_angle_cost)]
+    if ok:
+        return min(ok, key=lambda w: results[w]["drift_pct"]["mean"])
+    return (1.0, 1.0) if isinstance(next(iter(results)), tuple) else 1.0   # TransPose's plain fusion
+
+
+def _line(w, a):
+    keys = [k for k in TM.KEYS + ("angle_cost_deg",) if a.get(k)]
+    name = f"foot_weight {w[0]:.2f} stride_gain {w[1]:.2f}" if isinstance(w, tuple) else f"foot_weight {w:.2f}"
+    return name + ": " + ", ".join(f"{k} {a[k]['mean']:.2f}" for k in keys)
 
 
 def main(argv=None):
@@ -52,24 +83,33 @@ def main(argv=None):
     ap.add_argument("--weights", default="1,0.95,0.9,0.85,0.8")
     ap.add_argument("--max-skate", type=float, default=1.0)
     ap.add_argument("--report-holdout", action="store_true")
+    ap.add_argument("--foot-lock", action="store_true", help="score the feet the foot lock keys")
+    ap.add_argument("--max-angle-cost", type=float, default=0.3,
+                    help="with --foot-lock: the largest angle cost (deg) a chosen weight may have")
+    ap.add_argument("--gains", default="1", help="stride gains to try with every weight (default 1)")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     graph, _ = load_checkpoint(args.checkpoint)
     engine = Engine(args.pose_model, translation=False, smooth=0)  # the joints the fusion gets at run time
-    clips = [prepare(c, engine) for c in read_cache(args.cache, "train")
+    lock = args.foot_lock
+    clips = [prepare(c, engine, lock) for c in read_cache(args.cache, "train")
              if not is_holdout(c) and activity_of(c.get("file", "")) in LOCOMOTION]
-    results = grid(graph.net, clips, [float(w) for w in args.weights.split(",")])
+    weights = [float(w) for w in args.weights.split(",")]
+    gains = [float(g) for g in args.gains.split(",")]
+    results = grid(graph.net, clips, weights, lock=lock, gains=gains)
     for w, a in results.items():
-        print(f"foot_weight {w:.2f}: " + ", ".join(f"{k} {a[k]['mean']:.2f}" for k in TM.KEYS if a[k]))
-    best = choose(results, args.max_skate)
-    print(f"{len(clips)} training walking/running clips; chosen foot_weight {best:g} (lowest drift with foot "
-          f"skating <= {args.max_skate:g} cm/s)")
+        print(_line(w, a))
+    best = choose(results, args.max_skate, args.max_angle_cost if lock else None)
+    chosen = f"foot_weight {best[0]:g}, stride_gain {best[1]:g}" if isinstance(best, tuple) else f"foot_weight {best:g}"
+    print(f"{len(clips)} training walking/running clips; chosen {chosen} (lowest drift with foot "
+          f"skating <= {args.max_skate:g} cm/s" + (f" after the foot lock, angle cost <= {args.max_angle_cost:g} deg"
+                                                   if lock else "") + ")")
     if args.report_holdout:
-        held = [prepare(c, engine) for c in read_cache(args.cache, "train")
+        held = [prepare(c, engine, lock) for c in read_cache(args.cache, "train")
                 if is_holdout(c) and not c.get("mirrored") and activity_of(c.get("file", "")) in LOCOMOTION]
         print(f"held-out walking/running ({len(held)} clips; not part of the choice):")
-        for w, a in grid(graph.net, held, [float(w) for w in args.weights.split(",")]).items():
-            print(f"  foot_weight {w:.2f}: " + ", ".join(f"{k} {a[k]['mean']:.2f}" for k in TM.KEYS if a[k]))
+        for w, a in grid(graph.net, held, weights, lock=lock, gains=gains).items():
+            print("  " + _line(w, a))
     return 0
 
 

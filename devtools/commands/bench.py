@@ -25,7 +25,9 @@ both graphs and the fusion; the bake keys the root's location too), and the JSON
 Output smoothing (gaip_blender.output_smoothing) is on in every figure, as the engine's default; its
 share of a push is measured stream against stream, the engine's against the same engine with smooth=0,
 pushed alternately frame by frame so both see the same machine load: JSON online_smoothed_p50_ms,
-online_smoothed_p99_ms, online_unsmoothed_p50_ms, online_unsmoothed_p99_ms.
+online_smoothed_p99_ms, online_unsmoothed_p50_ms, online_unsmoothed_p99_ms. The foot lock
+(gaip_blender.foot_lock, on with translation) likewise: online_locked_p50_ms, online_locked_p99_ms,
+online_unlocked_p50_ms, online_unlocked_p99_ms.
 """
 import json
 import tempfile
@@ -169,12 +171,13 @@ def pose_only_p99(engine, frames):
     return float(np.percentile(lat, 99) * 1e3)
 
 
-def smoothing_share(engine, frames):
-    """(smoothed p50, p99, unsmoothed p50, p99) in ms: the engine's stream and the same engine without
-    output smoothing, pushed alternately (the same frames, the same load)."""
+def setting_share(engine, frames, **setting):
+    """(p50, p99 of the engine's stream, p50, p99 of the same engine with `setting`) in ms, pushed
+    alternately (the same frames, the same load)."""
     import copy
     raw = copy.copy(engine)  # shares the verified sessions; only the setting differs
-    raw.smooth = 0.0
+    for name, value in setting.items():
+        setattr(raw, name, value)
     ori, acc = motion_frames(frames + 100)
     streams = [engine.stream(), raw.stream()]
     for t in range(100):
@@ -291,7 +294,9 @@ def run(args):
         p50, p99, ref50, ref99, cpu99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
         tr_fps = offline_translation_fps(engine, 1800 if quick else 3600, 2 if quick else 3)
         pose_p99 = pose_only_p99(engine, 300 if quick else 3000) if engine.translation is not None else None
-        smooth = smoothing_share(engine, 300 if quick else 3000) if engine.smooth else None
+        smooth = setting_share(engine, 300 if quick else 3000, smooth=0.0) if engine.smooth else None
+        locked = setting_share(engine, 300 if quick else 3000, foot_lock=False) \
+            if engine.translation is not None and engine.foot_lock else None
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
         bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
@@ -305,6 +310,10 @@ def run(args):
     if smooth is not None:
         for key, v in zip(("online_smoothed_p50_ms", "online_smoothed_p99_ms", "online_unsmoothed_p50_ms",
                            "online_unsmoothed_p99_ms"), smooth):
+            res[key] = v
+    if locked is not None:
+        for key, v in zip(("online_locked_p50_ms", "online_locked_p99_ms", "online_unlocked_p50_ms",
+                           "online_unlocked_p99_ms"), locked):
             res[key] = v
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
@@ -322,6 +331,9 @@ def run(args):
     if smooth is not None:
         print(f"{'   output smoothing, pushed in turn':<34} p50 {smooth[0]:.2f} / p99 {smooth[1]:.2f} ms smoothed "
               f"(sigma {engine.smooth:g}), p50 {smooth[2]:.2f} / p99 {smooth[3]:.2f} ms without")
+    if locked is not None:
+        print(f"{'   foot lock, pushed in turn':<34} p50 {locked[0]:.2f} / p99 {locked[1]:.2f} ms locked, "
+              f"p50 {locked[2]:.2f} / p99 {locked[3]:.2f} ms without")
     if tr_fps is None:
         print(f"   (no translation model: {engine.translation_note})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))

@@ -125,3 +125,18 @@ def test_plant_offset_puts_the_keyed_poses_supporting_foot_where_the_fused_foot_
     # the fusion's foot_weight scales it
     np.testing.assert_allclose(RM.plant_offset(contact, keyed, fused, foot_weight=0.5),
                                0.5 * RM.plant_offset(contact, keyed, fused, foot_weight=1.0), atol=1e-12)
+
+
+def test_the_stride_gain_scales_the_planted_foots_share_only():
+    rng = np.random.default_rng(7)
+    contact = rng.uniform(0, 1, size=(50, 2))
+    velocity = rng.normal(size=(50, 3))
+    joints = rng.normal(scale=0.1, size=(50, 24, 3))
+    base = RM.fused_velocity(contact, velocity, joints, FPS, foot_weight=0.8)
+    foot = base - RM.fused_velocity(contact, velocity, np.zeros_like(joints), FPS, foot_weight=0.8)  # w * v_foot
+    gained = RM.fused_velocity(contact, velocity, joints, FPS, foot_weight=0.8, stride_gain=1.1)
+    np.testing.assert_allclose(gained, base + 0.1 * foot, atol=1e-12)
+    whole = RM.take_translation(contact, velocity, joints, FPS, foot_weight=0.8, stride_gain=1.1)
+    tracker = RM.RootTracker(FPS, foot_weight=0.8, stride_gain=1.1)
+    live = np.stack([tracker.step(c, v, j) for c, v, j in zip(contact, velocity, joints)])
+    np.testing.assert_allclose(live, whole, atol=1e-12)

@@ -46,7 +46,7 @@ def test_offline_translation_is_fused_from_the_graph_outputs(tiny_pair, smooth):
     tm = engine.translation
     c, v = tm.run(ori[None].astype(np.float32), acc[None].astype(np.float32), graph_joints[None])
     expect = root_motion.take_translation(c[0], v[0], graph_joints, engine.fps, False, tm.low, tm.high,
-                                          tm.foot_weight)
+                                          tm.foot_weight, tm.stride_gain)
     if smooth:
         assert np.abs(sol.joints - graph_joints).max() > 1e-3
         expect = root_motion.planted(expect, c[0], sol.joints, graph_joints, tm.low, tm.high, tm.foot_weight)
@@ -100,7 +100,7 @@ def test_the_pose_graph_is_no_translation_graph(tiny_model, tmp_path):  # noqa: 
         TranslationModel(onnx_path)
 
 
-@pytest.mark.parametrize("fusion", [{"low": 0.9, "high": 0.5}, {"foot_weight": 1.5}])
+@pytest.mark.parametrize("fusion", [{"low": 0.9, "high": 0.5}, {"foot_weight": 1.5}, {"stride_gain": 3.0}])
 def test_bad_fusion_settings_are_refused(tiny_pair, tmp_path, fusion):  # noqa: F811
     folder = tmp_path / "m"
     shutil.copytree(tiny_pair[0].parent, folder)
