@@ -3,16 +3,18 @@
 The root fusion (root_motion) can plant only one foot, the supporting one, and only by the fusion's
 foot_weight. The other foot in double support, and the share the weight leaves, move with the pose's
 error: that is the foot skating left after the root is fused. The lock fixes it in the legs:
-- a foot whose contact probability reaches `on` locks at its world position of that frame;
-- while locked, a two-bone IK of hip and knee (the ankle keeps its world orientation) puts the foot
-  joint (toe base, root_motion.FOOT_JOINTS) back on that spot every frame;
-- it releases when the probability falls under `off`, or when the free foot has moved more than
-  `max_slide` metres from the spot (a wrong contact: the leg is not stretched after it); the offset left at
-  release fades out over `release_frames` frames, so nothing pops.
+- a foot whose contact probability reaches `on` locks at its world position of that frame, easing onto
+  it over `ease_frames`;
+- while locked, a two-bone IK of hip and knee puts the foot joint (toe base, root_motion.FOOT_JOINTS)
+  on that spot every frame. The knee only flexes; the ankle keeps its world orientation unless the spot
+  is past the straightened leg, when the foot rolls about the toe base (the heel lifts) just enough;
+- it releases when the probability falls under `off`, or when the pose's own foot has moved more than
+  `max_slide` metres from the spot (a contact that was wrong), easing back to the pose over
+  `release_frames`. The eases are smoothstep, so the foot's velocity never steps.
 
 The decision uses only the current frame and the past, so a take locks exactly as a live stream does
-(`lock_take` == `StreamLock` frame by frame). Nothing moves the root, the pelvis or the upper body; a foot
-the leg cannot reach slides as little as a straight leg allows.
+(`lock_take` == `StreamLock` frame by frame). Nothing moves the root, the pelvis or the upper body.
+Method and sources: docs/references.md#root-translation ("Foot lock").
 """
 import numpy as np
 
