@@ -93,7 +93,7 @@ def _rotation_between(a, b):
 
 
 def _dot(a, b):
-    return np.einsum("ni,ni->n", a, b)
+    return (a * b).sum(axis=-1)
 
 
 def _cross(a, b):
@@ -142,7 +142,7 @@ def _roll(foot_target, heel, hip, longest):
     return _rodrigues(axis, np.clip(start - np.arccos(cos), 0.0, start))
 
 
-def _reach_rows(pose, rows, legs, foot_target):
+def _reach_rows(pose, rows, legs, foot_target, chain=None):
     """Two-bone IK in place on pose (N,24,3,3) float64: for each (row, leg), turn hip and knee so the foot
     joint lands on foot_target (M,3) (root-relative, world-oriented). The knee only flexes about its
     parent's x axis (SMPL's flexion axis), so it never swings sideways; then the hip turns the leg onto
@@ -151,7 +151,7 @@ def _reach_rows(pose, rows, legs, foot_target):
     if not len(rows):
         return
     hip, knee, ankle = (_J[legs, k] for k in range(3))
-    (g0, gh, gk, ga), (ph, pk, pa, pf) = _chains(pose, rows, legs)
+    (g0, gh, gk, ga), (ph, pk, pa, pf) = _chains(pose, rows, legs) if chain is None else chain
     axis = gh[:, :, 0]
     thigh, shin = pk - ph, pa - pk
     terms, uu_vv = _hinge_terms(thigh, shin, axis), _dot(thigh, thigh) + _dot(shin, shin)
@@ -244,17 +244,25 @@ def _pelvis(trans):
     return _OFF[0] + np.asarray(trans, np.float64).reshape(-1, 3)
 
 
-def _apply(pose, trans, targets, active):
-    """IK every active foot to its world target; pose (N,24,3,3) float64 is changed in place."""
+def _apply(pose, trans, targets, active, chain=None):
+    """IK every active foot to its world target; pose (N,24,3,3) float64 is changed in place. chain: the
+    _chains of every (row, leg) of pose, row-major, when already computed."""
     rows, legs = np.nonzero(active)
-    _reach_rows(pose, rows, legs, targets[rows, legs] - _pelvis(trans)[rows])
+    if chain is not None:
+        pick = 2 * rows + legs
+        chain = tuple(tuple(a[pick] for a in part) for part in chain)
+    _reach_rows(pose, rows, legs, targets[rows, legs] - _pelvis(trans)[rows], chain)
 
 
-def free_feet_world(pose, trans):
-    """(N,2,3) world positions of the two foot joints of pose (N,24,3,3) with SMPL trans (N,3)."""
+def _all_chains(pose):
     n = len(pose)
-    feet = _chains(pose, np.repeat(np.arange(n), 2), np.tile([0, 1], n))[1][3].reshape(n, 2, 3)
-    return feet + _pelvis(trans)[:, None]
+    return _chains(pose, np.repeat(np.arange(n), 2), np.tile([0, 1], n))
+
+
+def free_feet_world(pose, trans, chain=None):
+    """(N,2,3) world positions of the two foot joints of pose (N,24,3,3) with SMPL trans (N,3)."""
+    chain = _all_chains(pose) if chain is None else chain
+    return chain[1][3].reshape(len(pose), 2, 3) + _pelvis(trans)[:, None]
 
 
 def lock_take(pose, trans, contact, **settings):
@@ -264,13 +272,14 @@ def lock_take(pose, trans, contact, **settings):
     out = np.array(pose, dtype=np.float64)
     if not len(out) or not (np.asarray(contact) >= LockState(**settings).on).any():
         return pose
-    feet = free_feet_world(out, trans)
+    chain = _all_chains(out)
+    feet = free_feet_world(out, trans, chain)
     state = LockState(**settings)
     targets = np.empty_like(feet)
     active = np.zeros(feet.shape[:2], bool)
     for t in range(len(out)):
         targets[t], active[t] = state.step(feet[t], contact[t])
-    _apply(out, trans, targets, active)
+    _apply(out, trans, targets, active, chain)
     return out.astype(np.asarray(pose).dtype, copy=False)
 
 
@@ -286,8 +295,9 @@ class StreamLock:
     def step(self, pose_t, trans_t, contact_t):
         """-> the locked pose (24,3,3), the dtype given; `pose_t` itself when no foot is held."""
         out = np.array(pose_t, dtype=np.float64)[None]
-        targets, active = self.state.step(free_feet_world(out, trans_t)[0], contact_t)
+        chain = _all_chains(out)
+        targets, active = self.state.step(free_feet_world(out, trans_t, chain)[0], contact_t)
         if not active.any():
             return pose_t
-        _apply(out, np.asarray(trans_t)[None], targets[None], active[None])
+        _apply(out, np.asarray(trans_t)[None], targets[None], active[None], chain)
         return out[0].astype(np.asarray(pose_t).dtype, copy=False)
