@@ -21,8 +21,9 @@ def rows_for_clip(engine, clip):
     ori, acc, _ = engine._prepare(clip["ori"], clip["acc"], None)
     true = np.asarray(clip["joints"], np.float64)
     _, j_off, c_off, v_off = engine._offline(ori, acc, tm)
-    _, keyed_on, c_on, v_on, j_on = engine._online(ori, acc, tm)
+    _, j_on, c_on, v_on, _ = engine._online(ori, acc, tm)
     off, on = engine.solve(ori, acc), engine.solve(ori, acc, mode="online")
+    keyed_on = on.joints   # the blended and smoothed online pose's own joints (the lock is off here)
 
     def fused(contact, velocity, root_joints, keyed):
         trans = RM.take_translation(contact, velocity, root_joints, engine.fps, False, tm.low, tm.high, tm.foot_weight,

@@ -108,38 +108,45 @@ class Engine:
         return out[0], (out[1] if len(out) > 1 else None)
 
     # -- whole takes -----------------------------------------------------------------------------
-    def solve(self, ori, acc, valid=None, mode="offline", source=None, translation=True, floor=False):
+    def solve(self, ori, acc, valid=None, mode="offline", source=None, translation=True, floor=False,
+              joints=True):
         """source: file name for error messages. translation=False skips the root translation (trans
-        None); floor=True keeps the feet at or above the rest pose's floor (root_motion)."""
+        None); floor=True keeps the feet at or above the rest pose's floor (root_motion); joints=False
+        leaves Solution.joints None (the pose alone: no forward kinematics spent on joints nobody reads)."""
         ori, acc, filled = self._prepare(ori, acc, valid, source)
         tm = self.translation if translation else None
         if mode not in ("offline", "online"):
             raise ValueError(f"mode must be 'offline' or 'online', not {mode!r}")
         if mode == "offline":
-            pose, joints, contact, velocity = self._offline(ori, acc, tm)
-            root_joints = joints
-            if self.smooth:
+            pose, graph_joints, contact, velocity = self._offline(ori, acc, tm)
+            own = not self.smooth
+            if not own:
                 pose = smooth_take({"pose": pose}, self.smooth)["pose"]
-                joints = _keyed_joints(pose, joints)
         else:
-            pose, joints, contact, velocity, root_joints = self._online(ori, acc, tm)
+            pose, graph_joints, contact, velocity, own = self._online(ori, acc, tm)
+        keyed = graph_joints if own else None   # the joints of the pose handed out, once known
         trans = None
         if tm is not None:
-            trans = root_motion.take_translation(contact, velocity, root_joints, self.fps, floor, tm.low, tm.high,
+            trans = root_motion.take_translation(contact, velocity, graph_joints, self.fps, floor, tm.low, tm.high,
                                                  tm.foot_weight, tm.stride_gain)
-            if joints is not root_joints:  # a blended or smoothed pose is keyed: plant its feet (plant_offset)
-                trans = root_motion.planted(trans, contact, joints, root_joints, tm.low, tm.high, tm.foot_weight,
+            if not own:  # a blended or smoothed pose is keyed: plant its feet (plant_offset)
+                keyed = _keyed_joints(pose, graph_joints)
+                trans = root_motion.planted(trans, contact, keyed, graph_joints, tm.low, tm.high, tm.foot_weight,
                                             floor)
             locked = fl.lock_take(pose, trans, contact) if self.foot_lock else pose
             if locked is not pose:
-                pose, joints = locked, _keyed_joints(locked, joints)
-        return Solution(pose, joints, filled, trans, contact)
+                pose, keyed = locked, None
+        if not joints:
+            keyed = None
+        elif keyed is None:
+            keyed = _keyed_joints(pose, graph_joints)
+        return Solution(pose, keyed, filled, trans, contact)
 
     def solve_offline(self, ori, acc, valid=None):
-        return self.solve(ori, acc, valid, "offline", translation=False).pose
+        return self.solve(ori, acc, valid, "offline", translation=False, joints=False).pose
 
     def solve_online(self, ori, acc, valid=None):
-        return self.solve(ori, acc, valid, "online", translation=False).pose
+        return self.solve(ori, acc, valid, "online", translation=False, joints=False).pose
 
     def stream(self, translation=True, floor=False):
         return OnlineStream(self, translation, floor)
@@ -195,9 +202,10 @@ class Engine:
         return pose, joints, contact, velocity
 
     def _online(self, ori, acc, tm=None):
-        """-> pose (blended unless online_blend is off, smoothed unless smooth is 0), its joints, contact,
-        velocity and the joints the root fusion runs on: the windows' index-20 outputs, which the blend and
-        the smoothing leave alone (the root drifts less on them: docs/results.md, "The online blend")."""
+        """-> pose (blended unless online_blend is off, smoothed unless smooth is 0), the graph's joints,
+        contact, velocity and whether the pose is the graph's own. The root fusion runs on the windows'
+        index-20 joints, which the blend and the smoothing leave alone (the root drifts less on them:
+        docs/results.md, "The online blend")."""
         num = ori.shape[0]
         blend = TakeBlend(num) if self.online_blend else None
         smooth = TakeSmooth(num, self.smooth) if self.smooth else None
@@ -220,12 +228,11 @@ class Engine:
                 contact[start:stop] = c[:, op.OUTPUT_INDEX]
                 velocity[start:stop] = v[:, op.OUTPUT_INDEX]
         if blend is None and smooth is None:
-            return pose, joints, contact, velocity, joints
+            return pose, joints, contact, velocity, True
         handed = {"pose": pose} if blend is None else blend.result(np.float64)
         if smooth is not None:
             handed = smooth.result(handed)
-        pose = handed["pose"].astype(np.float32, copy=False)
-        return pose, _keyed_joints(pose, joints), contact, velocity, joints
+        return handed["pose"].astype(np.float32, copy=False), joints, contact, velocity, False
 
 
 def _keyed_joints(pose, graph_joints):

@@ -26,7 +26,7 @@ import numpy as np
 
 from . import online_protocol as op
 from .online_blend import finish, flat_layout, unflatten
-from .rotations import gram_schmidt
+from .rotations import columns_to_rotation, gram_schmidt
 
 DEFAULT_SIGMA = 1.5  # frames at the model's rate (25 ms at 60 fps), chosen on validation
 
@@ -79,7 +79,7 @@ def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
             continue
         x = np.asarray(x)
         num, rot = len(x), name in rotations
-        src = x[..., :2] if rot else x
+        src = np.ascontiguousarray(np.swapaxes(x[..., :2], -1, -2), np.float32) if rot else x  # (..., 2, 3) columns as rows
         res = np.empty(x.shape, dtype)
         for lo in range(0, num, BLOCK):
             hi = min(num, lo + BLOCK)
@@ -87,7 +87,7 @@ def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
             total = w32[0] * seg[:hi - lo]
             for i in range(1, 2 * r + 1):
                 total += w32[i] * seg[i:i + hi - lo]
-            res[lo:hi] = gram_schmidt(total) if rot else total
+            res[lo:hi] = columns_to_rotation(total[..., 0, :], total[..., 1, :]) if rot else total
         out[name] = res
     return out
 

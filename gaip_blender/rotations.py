@@ -92,7 +92,7 @@ def matrix_to_6d(m):
 _NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
-def _columns_to_rotation(a1, a2):
+def columns_to_rotation(a1, a2):
     """Gram-Schmidt: columns b1 = a1/|a1|, b2 = a2 without its b1 part, normalised, b3 = b1 x b2. Written
     with few numpy calls: the live path (online_blend) runs it once per frame on 24 joints."""
     b1 = a1 / np.maximum(np.sqrt((a1 * a1).sum(axis=-1, keepdims=True)), _EPS)
@@ -105,13 +105,13 @@ def _columns_to_rotation(a1, a2):
 def sixd_to_matrix(d6):
     """6D (first two columns) -> rotation matrix by Gram-Schmidt."""
     d6 = np.asarray(d6, dtype=np.float64)
-    return _columns_to_rotation(d6[..., :3], d6[..., 3:])
+    return columns_to_rotation(d6[..., :3], d6[..., 3:])
 
 
 def gram_schmidt(m):
     """(..., 3, 3) near-rotations (e.g. a mean of rotations) -> rotations, from their first two columns
     (the same map as sixd_to_matrix); keeps m's dtype."""
-    return _columns_to_rotation(m[..., :, 0], m[..., :, 1])
+    return columns_to_rotation(m[..., :, 0], m[..., :, 1])
 
 
 def quat_multiply(a, b):
