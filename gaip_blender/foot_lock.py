@@ -113,14 +113,14 @@ def _hinge_terms(u, v, n):
 
 def _hinge_angle(terms, uu_vv, d):
     """(M,) the angle about the hinge of `terms` (_hinge_terms(u, v, n)) that makes |u + R(angle) v| = d
-    (uu_vv = |u|^2 + |v|^2), the smaller of the two solutions (as close as the hinge allows out of reach)."""
+    (uu_vv = |u|^2 + |v|^2; as close as the hinge allows out of reach). Of the two solutions, phi +- alpha
+    around the straightest turn phi, it takes the flexed one, phi + alpha (a positive turn about SMPL's
+    knee x axis flexes): the lock never bends a knee backwards, and a pose that did comes out flexed."""
     p, q, c = terms
     want = 0.5 * (d * d - uu_vv) - c
     m = np.maximum(np.hypot(p, q), 1e-12)
     phi, alpha = np.arctan2(q, p), np.arccos(np.clip(want / m, -1.0, 1.0))
-    wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi
-    a, b = wrap(phi + alpha), wrap(phi - alpha)
-    return np.where(np.abs(a) <= np.abs(b), a, b)
+    return (phi + alpha + np.pi) % (2 * np.pi) - np.pi
 
 
 def _hinge_reach(terms, uu_vv):
