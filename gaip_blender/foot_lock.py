@@ -23,7 +23,7 @@ from .skeleton import REST_OFFSETS
 LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))  # (hip, knee, ankle, foot) of the left and the right leg
 DEFAULT_ON, DEFAULT_OFF = 0.9, 0.5
 # chosen on the selection splits (val, HDM05 actor bd): the smallest angle cost with foot skating <= 2
-# cm/s on both (docs/results.md, "Foot lock")
+# cm/s on both (docs/results.md, "Foot lock and the stride gain")
 DEFAULT_MAX_SLIDE = 0.1   # metres
 DEFAULT_RELEASE = 4       # frames to ease a released foot back to the pose
 DEFAULT_EASE = 2          # frames to ease a landing foot onto its spot
