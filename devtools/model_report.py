@@ -31,10 +31,10 @@ from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
-
-from .commands.smooth_option import smoothing_sigma
 from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, read_manifest, selected
 from gaip_mocap.mocap_data.metrics import aggregate
+
+from .commands.smooth_option import smoothing_sigma
 
 KEYS = ("sip_deg", "ang_deg", "pos_cm", "jitter")
 

@@ -69,7 +69,9 @@ def _unit(v):
 
 
 def _rodrigues(axis, angle):
-    """(M,3,3) rotations by angle (M,) about unit axes (M,3): c I + s [k]x + (1 - c) k k^T."""
+    """(M,3,3) rotations by angle (M,) about unit axes (M,3): c I + s [k]x + (1 - c) k k^T. The same map as
+    rotations.axis_angle_to_matrix, without its detour through quaternions, which costs several times
+    more on the two rows a live frame has."""
     c, s = np.cos(angle), np.sin(angle)
     out = (1.0 - c)[:, None, None] * axis[:, :, None] * axis[:, None, :]
     for i in range(3):
@@ -89,7 +91,7 @@ def _rotation_between(a, b):
     ua, _ = _unit(a)
     ub, _ = _unit(b)
     axis, s = _unit(_cross(ua, ub))
-    return _rodrigues(axis, np.arctan2(s, np.einsum("ni,ni->n", ua, ub)))
+    return _rodrigues(axis, np.arctan2(s, _dot(ua, ub)))
 
 
 def _dot(a, b):
@@ -269,12 +271,12 @@ def lock_take(pose, trans, contact, **settings):
     """A whole take: pose (T,24,3,3), trans (T,3), contact (T,2) -> the locked pose (T,24,3,3), the dtype
     given; `pose` itself when no foot ever locks. `settings`: LockState's on, off, max_slide,
     release_frames, ease_frames."""
-    out = np.array(pose, dtype=np.float64)
-    if not len(out) or not (np.asarray(contact) >= LockState(**settings).on).any():
+    state = LockState(**settings)
+    if not len(pose) or not (np.asarray(contact) >= state.on).any():
         return pose
+    out = np.array(pose, dtype=np.float64)
     chain = _all_chains(out)
     feet = free_feet_world(out, trans, chain)
-    state = LockState(**settings)
     targets = np.empty_like(feet)
     active = np.zeros(feet.shape[:2], bool)
     for t in range(len(out)):

@@ -26,7 +26,7 @@ import numpy as np
 
 from . import online_protocol as op
 from .online_blend import finish, flat_layout, unflatten
-from .rotations import columns_to_rotation, gram_schmidt
+from .rotations import columns_to_rotation
 
 DEFAULT_SIGMA = 1.5  # frames at the model's rate (25 ms at 60 fps), chosen on validation
 

@@ -25,11 +25,10 @@ import numpy as np
 import torch
 
 from gaip_mocap.gaip_blender import root_motion
-from gaip_mocap.mocap_data import translation_metrics as TM
-from gaip_mocap.mocap_data.activity import LOCOMOTION, activity_of
-
 from gaip_mocap.gaip_blender.fk import root_relative_joints
 from gaip_mocap.gaip_blender.foot_lock import lock_take
+from gaip_mocap.mocap_data import translation_metrics as TM
+from gaip_mocap.mocap_data.activity import LOCOMOTION, activity_of
 from gaip_mocap.mocap_data.metrics import global_angle_errors
 
 from .data import read_cache
@@ -43,18 +42,19 @@ def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,)):
     more than one gain); with lock (clips prepared with keep_pose) the feet are the foot lock's and
     "angle_cost_deg" joins the metrics."""
     preds = [(c, *predict(net, c)) for c in clips]
+    # the unlocked pose's angle error does not depend on the fusion: once per clip
+    unlocked = [float(global_angle_errors(c["pose"], c["true_pose"]).mean()) if lock else None for c in clips]
     out = {}
     for w, g in [(w, g) for w in weights for g in gains]:
         rows = []
-        for c, contact, v in preds:
+        for (c, contact, v), base in zip(preds, unlocked):
             trans = root_motion.take_translation(contact, v, c["joints"], fps, foot_weight=w, stride_gain=g)
             if not lock:
                 rows.append(TM.sequence_metrics(trans, c["joints"], c["true_joints"], fps))
                 continue
             locked = lock_take(c["pose"], trans, contact)
             row = TM.sequence_metrics(trans, root_relative_joints(locked), c["true_joints"], fps)
-            row["angle_cost_deg"] = float(global_angle_errors(locked, c["true_pose"]).mean()
-                                          - global_angle_errors(c["pose"], c["true_pose"]).mean())
+            row["angle_cost_deg"] = float(global_angle_errors(locked, c["true_pose"]).mean()) - base
             rows.append(row)
         out[w if len(gains) == 1 else (w, g)] = TM.aggregate(rows, TM.KEYS + (("angle_cost_deg",) if lock else ()))
     return out
