@@ -4,7 +4,7 @@
            [--cache cache/corpus] [--splits val crosslab_select crosslab_report] [--noise none light field]
            [--modes offline online]
            [--jobs 2] [--out runs/model_report] [--json OUT] [--markdown] [--online-blend on|off]
-           [--smooth SIGMA] [--foot-lock on|off]
+           [--smooth SIGMA] [--foot-lock on|off] [--anchor STRENGTH]
 
 Each cell is `python -m gaip_blender evaluate --model M --source <the split's clips> --noise N --mode X
 --json <out>/<label>/<split>_<noise>_<mode>.json`, as a user would run it (`field` calibrates). The
@@ -18,7 +18,9 @@ the engine's; cells written before it existed are unsmoothed, 0), is reused, so 
 resumes. Use a fresh --out for another --smooth: a cell's file name does not carry it. --foot-lock is
 off by default here: the grid compares pose models, and the lock (gaip_blender.foot_lock) comes with a
 translation graph that not every model has; on scores the legs as a bake keys them (a cell is reused only
-with the same setting; cells written before it existed had none).
+with the same setting; cells written before it existed had none). --anchor: the engine's sensor anchoring
+(gaip_blender.sensor_anchor; default the engine's, as a user gets it; 0: the network's own sensor bones;
+cells written before it existed had 0, and a cell is reused only with the same strength).
 Prints one table: a row per cell, a column per model, "SIP / angle / position / jitter".
 """
 import argparse
@@ -34,6 +36,9 @@ from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
 from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, read_manifest, selected
 from gaip_mocap.mocap_data.metrics import aggregate
 
+from gaip_mocap.gaip_blender.sensor_anchor import DEFAULT_STRENGTH
+
+from .commands.anchor_option import anchor_strength
 from .commands.smooth_option import smoothing_sigma
 
 KEYS = ("sip_deg", "ang_deg", "pos_cm", "jitter")
@@ -65,7 +70,7 @@ def cell_path(out, label, split, noise, mode):
     return Path(out) / label / f"{split}_{noise}_{mode}.json"
 
 
-def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA, foot_lock=False):
+def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA, foot_lock=False, anchor=DEFAULT_STRENGTH):
     """A cell newer than its model, made with the same smoothing (cells written before it existed are
     unsmoothed), and an online one with the same blend setting (cells written before the blend existed
     read index 20 alone)."""
@@ -74,16 +79,19 @@ def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA, foot_lock=False):
     cell = json.loads(path.read_text())
     if float(cell.get("smooth", 0.0)) != float(smooth) or bool(cell.get("foot_lock", False)) != bool(foot_lock):
         return False
+    if float(cell.get("anchor", 0.0)) != float(anchor):
+        return False
     return mode != "online" or cell.get("online_blend", False) == blend
 
 
-def run_cell(model, sources, noise, mode, path, blend=True, smooth=DEFAULT_SIGMA, foot_lock=False):
-    if reusable(path, model, mode, blend, smooth, foot_lock):
+def run_cell(model, sources, noise, mode, path, blend=True, smooth=DEFAULT_SIGMA, foot_lock=False,
+             anchor=DEFAULT_STRENGTH):
+    if reusable(path, model, mode, blend, smooth, foot_lock, anchor):
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "gaip_blender", "evaluate", "--model", str(model), "--noise", noise,
            "--mode", mode, "--json", str(path), "--online-blend", "on" if blend else "off",
-           "--smooth", repr(float(smooth)), "--foot-lock", "on" if foot_lock else "off",
+           "--smooth", repr(float(smooth)), "--foot-lock", "on" if foot_lock else "off", "--anchor", repr(float(anchor)),
            "--source", *map(str, sources)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
@@ -135,6 +143,8 @@ def main(argv=None):
                     help=f"output smoothing of every cell, sigma in frames (default {DEFAULT_SIGMA:g}; 0: off)")
     ap.add_argument("--foot-lock", choices=("on", "off"), default="off",
                     help="score the legs the foot lock keys (models with a translation graph only; default off)")
+    ap.add_argument("--anchor", type=anchor_strength, default=DEFAULT_STRENGTH, metavar="STRENGTH",
+                    help=f"sensor anchoring of every cell (default {DEFAULT_STRENGTH:g}, the engine's; 0: off)")
     args = ap.parse_args(argv)
     models = {}
     for item in args.model:
@@ -151,7 +161,7 @@ def main(argv=None):
     sources = {b: split_sources(args.cache, b) for b in bases}
     blend = args.online_blend == "on"
     jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m), blend, args.smooth,
-             args.foot_lock == "on")
+             args.foot_lock == "on", args.anchor)
             for label in models for b in bases for n in args.noise for m in args.modes]
     with ThreadPoolExecutor(args.jobs) as pool:
         for path in pool.map(lambda j: run_cell(*j), jobs):

@@ -18,6 +18,12 @@ a short Gaussian over time on the pose handed out, centred offline; online its f
 newest window, so it adds no latency either. Whenever the pose handed out is not the graph's own (blended
 or smoothed), the joints handed out are its forward kinematics (fk.root_relative_joints), so the keyed
 pose and the joints the root is planted with never disagree.
+Sensor anchoring (gaip_blender.sensor_anchor, `anchor` = strength 0..1, default DEFAULT_STRENGTH, 0 off):
+each sensor bone (forearms, lower legs, head) turns towards its measured orientation, before the blend and
+the smoothing; offline over the whole take, online one window at a time (so the live stream anchors as a
+take solved online does). With anchoring on, the root fusion's joints are the anchored pose's (offline) or
+each window's anchored index-20 row's (online): the shins then swing as their sensors say, and the root
+travels further per step (docs/results.md, "Sensor anchoring").
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.
 Root translation: when the model card names a translation graph (gaip_blender.translation), each pose
 window's `joints` go through it in the same windows (offline the same chunks, online the same 26-frame
@@ -32,6 +38,7 @@ import numpy as np
 
 from . import foot_lock as fl
 from . import online_protocol as op
+from . import sensor_anchor
 from .online_blend import StreamBlend, TakeBlend
 from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_take
 from . import root_motion
@@ -74,14 +81,16 @@ def chunk_plan(num_frames, chunk, context):
 
 class Engine:
     def __init__(self, model_path=None, card_path=None, threads=1, chunk=None, context=None, batch=None,
-                 translation=True, online_blend=True, smooth=None, foot_lock=True):
+                 translation=True, online_blend=True, smooth=None, foot_lock=True, anchor=None):
         """translation: True = the translation graph the card names (none named: in place, see
         translation_note), False = none, or the path of a translation .onnx to use instead.
         online_blend: online output = the blend of the windows holding a frame (online_blend), else the
         window read at index 20 alone. smooth: output smoothing sigma in frames (None: DEFAULT_SIGMA;
         0: off, the network's own output). foot_lock: lock planted feet by leg IK when there is a root
-        translation (gaip_blender.foot_lock); False keys the legs as the pose gives them."""
+        translation (gaip_blender.foot_lock); False keys the legs as the pose gives them. anchor: sensor
+        anchoring strength (None: sensor_anchor.DEFAULT_STRENGTH; 0: off, the network's own sensor bones)."""
         self.online_blend = bool(online_blend)
+        self.anchor = sensor_anchor.DEFAULT_STRENGTH if anchor is None else sensor_anchor.check_strength(anchor)
         self.foot_lock = bool(foot_lock)
         self.smooth = DEFAULT_SIGMA if smooth is None else check_sigma(smooth)
         self.card, self.session = verify_model(model_path, card_path, threads)
@@ -119,8 +128,11 @@ class Engine:
             raise ValueError(f"mode must be 'offline' or 'online', not {mode!r}")
         if mode == "offline":
             pose, graph_joints, contact, velocity = self._offline(ori, acc, tm)
-            own = not self.smooth
-            if not own:
+            own = not self.smooth and not self.anchor
+            pose = sensor_anchor.anchor(pose, ori, self.anchor)
+            if tm is not None and self.anchor and graph_joints is not None:
+                graph_joints = _keyed_joints(pose, graph_joints)   # the root is fused from the anchored feet
+            if self.smooth:
                 pose = smooth_take({"pose": pose}, self.smooth)["pose"]
         else:
             pose, graph_joints, contact, velocity, own = self._online(ori, acc, tm)
@@ -204,8 +216,8 @@ class Engine:
     def _online(self, ori, acc, tm=None):
         """-> pose (blended unless online_blend is off, smoothed unless smooth is 0), the graph's joints,
         contact, velocity and whether the pose is the graph's own. The root fusion runs on the windows'
-        index-20 joints, which the blend and the smoothing leave alone (the root drifts less on them:
-        docs/results.md, "The online blend")."""
+        index-20 joints (with anchoring, those of the anchored index-20 row), which the blend and the
+        smoothing leave alone (the root drifts less on them: docs/results.md, "The online blend")."""
         num = ori.shape[0]
         blend = TakeBlend(num) if self.online_blend else None
         smooth = TakeSmooth(num, self.smooth) if self.smooth else None
@@ -215,8 +227,10 @@ class Engine:
             stop = min(start + ONLINE_BATCH, num)
             idx = op.all_window_indices(num, start, stop)
             p, j = self.run_windows(ori[idx], acc[idx])
+            p = sensor_anchor.anchor_windows(p, ori[idx], self.anchor)
             if joints is not None:
-                joints[start:stop] = j[:, op.OUTPUT_INDEX]
+                joints[start:stop] = j[:, op.OUTPUT_INDEX] if tm is None or not self.anchor else \
+                    _keyed_joints(p[:, op.OUTPUT_INDEX], j)
             if blend is None:
                 pose[start:stop] = p[:, op.OUTPUT_INDEX]
             else:
@@ -228,7 +242,7 @@ class Engine:
                 contact[start:stop] = c[:, op.OUTPUT_INDEX]
                 velocity[start:stop] = v[:, op.OUTPUT_INDEX]
         if blend is None and smooth is None:
-            return pose, joints, contact, velocity, True
+            return pose, joints, contact, velocity, not self.anchor
         handed = {"pose": pose} if blend is None else blend.result(np.float64)
         if smooth is not None:
             handed = smooth.result(handed)
@@ -290,7 +304,10 @@ class OnlineStream:
         ori = self._ori[:, start:start + op.WINDOW]
         acc = self._acc[:, start:start + op.WINDOW]
         pose, joints = self.engine.run_windows(ori, acc)
+        pose = sensor_anchor.anchor_windows(pose, ori, self.engine.anchor)
         root_joints = joints[0, op.OUTPUT_INDEX] if joints is not None else None
+        if root_joints is not None and self.tracker is not None and self.engine.anchor:
+            root_joints = _keyed_joints(pose[0, op.OUTPUT_INDEX], root_joints)   # fused from the anchored feet
         if self.blend is not None:
             self.blend.add(frame, {"pose": pose[0]})
             pose_t = self.blend.pop(frame)["pose"]
@@ -298,7 +315,7 @@ class OnlineStream:
             pose_t = pose[0, op.OUTPUT_INDEX]
         if self.smooth is not None:
             pose_t = self.smooth.push(frame, {"pose": pose_t}, {"pose": pose[0]})["pose"]
-        own = self.blend is None and self.smooth is None
+        own = self.blend is None and self.smooth is None and not self.engine.anchor
         self._pose, self._joints = pose_t, (root_joints if own else None)
         if self.tracker is not None:
             c, v = self.translation.run(ori, acc, joints)

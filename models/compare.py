@@ -212,7 +212,7 @@ def eval_run(ckpt_dir, run_dir, splits, cache_arg, synthetic):
                    training={"config": st["cfg"], "wall_time_min": round(st["elapsed_s"] / 60, 2)})
     cache = cache_arg or st["cfg"]["data"]["cache"]
     data = data_identity(cache, synthetic)
-    engine = Engine(onnx_path, card_path, threads=1, smooth=0, foot_lock=False)  # the network's own output
+    engine = Engine(onnx_path, card_path, threads=1, smooth=0, foot_lock=False, anchor=0)  # the network's own output
     settings = {"chunk": engine.chunk, "context": engine.context, "batch": engine.batch}   # offline chunking
     key = sha({"onnx": sha256_file(onnx_path), "splits": list(splits), "data": data, "engine": settings})
     old = read_json(run_dir / "eval.json")

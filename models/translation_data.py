@@ -10,6 +10,8 @@ train on them).
 import numpy as np
 import torch
 
+from gaip_mocap.gaip_blender import sensor_anchor
+from gaip_mocap.gaip_blender.fk import root_relative_joints
 from gaip_mocap.mocap_data.root_truth import foot_contacts, root_velocity
 
 from .data import WindowSampler, read_cache, synthetic_clips
@@ -23,17 +25,24 @@ def is_holdout(clip):
     return str(clip.get("file", "")).startswith(HOLDOUT_PREFIXES)
 
 
-def prepare(clip, engine, keep_pose=False):
-    """Corpus clip dict -> the arrays of the module doc (engine: gaip_blender.engine.Engine); keep_pose
-    adds the solved pose ("pose") and the true one ("true_pose"), for the foot lock (translation_fusion)."""
+def prepare(clip, engine, keep_pose=False, anchor=0.0):
+    """Corpus clip dict -> the arrays of the module doc (engine: gaip_blender.engine.Engine, the graph's
+    own output: smooth and anchor 0); keep_pose adds the solved pose ("pose") and the true one
+    ("true_pose"), for the foot lock (translation_fusion). anchor > 0: the pose is sensor-anchored
+    (gaip_blender.sensor_anchor) and "fuse_joints" holds its joints, which the engine fuses the root from
+    when it anchors; "joints" stays the graph's, the translation graph's input."""
     ori = np.ascontiguousarray(clip["ori"], dtype=np.float32)
     acc = np.ascontiguousarray(clip["acc"], dtype=np.float32)
     sol = engine.solve(ori, acc, mode="offline")
     true = np.asarray(clip["joints"], dtype=np.float64)
     out = {"ori": ori, "acc": acc, "joints": sol.joints,
            "contact": foot_contacts(true, FPS), "velocity": root_velocity(true, FPS), "true_joints": true}
+    pose = sol.pose
+    if anchor:
+        pose = sensor_anchor.anchor(pose, ori, anchor)
+        out["fuse_joints"] = root_relative_joints(pose)
     if keep_pose:
-        out.update(pose=sol.pose, true_pose=clip["pose"])
+        out.update(pose=pose, true_pose=clip["pose"])
     out = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in out.items()}
     out.update(id=clip.get("id", "?"), file=clip.get("file", ""), source=clip.get("source", ""))
     return out

@@ -2,8 +2,7 @@
 
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
            [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
-           [--no-metrics]
-           [--no-link]
+           [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
 translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
@@ -14,7 +13,9 @@ the parity torch vs onnxruntime, and, unless --no-metrics, the figures of models
 (validation, held-out and cross-lab clips, offline and online, per activity, beside the baselines;
 with metrics.trained_on per split, and the cross-lab actors it did not train on as crosslab_report).
 --no-link leaves the pose card alone; otherwise it gains "translation": {"onnx_file", "sha256"}.
---foot-weight and --stride-gain go into the card's fusion block (choose them with python -m
+--card-only keeps the --out graph byte for byte (no checkpoint needed) and rewrites its card with a new
+fusion and fresh metrics, the training record carried over. --foot-weight and --stride-gain go into the
+card's fusion block (choose them with python -m
 models.translation_fusion; the metrics are then scored with them, as a bake runs: output smoothing and the
 foot lock at the engine's defaults).
 """
@@ -104,7 +105,12 @@ def metric_splits(cfg, cache):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m models.translation_export", description=__doc__.split("\n")[0])
-    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--checkpoint", help="the trained checkpoint (required unless --card-only)")
+    ap.add_argument("--card-only", action="store_true",
+                    help="keep the --out graph as it is (the same network) and rewrite its card: the new fusion, "
+                         "fresh metrics, the training record carried over from the card it has (its sha256 must match)")
+    ap.add_argument("--fusion-anchor", type=float, default=None, metavar="STRENGTH",
+                    help="the sensor anchoring the fusion was chosen with (translation_fusion --anchor), for the card")
     ap.add_argument("--out", default="models/translation.onnx")
     ap.add_argument("--pose-card", default="models/gaip.json", help="the pose model's card to link from")
     ap.add_argument("--version", default="1.0.0")
@@ -119,6 +125,10 @@ def main(argv=None):
     ap.add_argument("--chosen-by", default=None, help="how foot_weight and stride_gain were chosen (for the card)")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
+    if args.card_only:
+        return card_only(args, argv)
+    if not args.checkpoint:
+        ap.error("--checkpoint is required (or --card-only to rewrite the card of an existing graph)")
     graph, st = load_checkpoint(args.checkpoint)
     out = export_onnx(graph if args.torch_graph else LeanTranslationGraph(graph.net).eval(), args.out)
     sess = ort_session(out)
@@ -135,12 +145,7 @@ def main(argv=None):
         "description": "root translation: foot contacts + root velocity (TransPose-style fusion), "
                        "models/translation_net.py; docs/dev-interfaces.md",
         "bytes": out.stat().st_size, "io": IO_SPEC,
-        "fusion": {"low": DEFAULT_LOW, "high": DEFAULT_HIGH, "foot_weight": args.foot_weight,
-                   "stride_gain": args.stride_gain,
-                   "foot_weight_chosen_by": args.chosen_by or (
-                       f"python -m models.translation_fusion --checkpoint {args.checkpoint} "
-                       "(training split's walking/running clips: lowest drift with foot skating <= 1 cm/s)"
-                       if args.foot_weight != DEFAULT_FOOT_WEIGHT else "TransPose's plain fusion")},
+        "fusion": fusion_block(args),
         "command": run.get("command"), "commit": run.get("git_commit"),
         "training": {"command": run.get("command"), "config": cfg, "config_path": run.get("config_path"),
                      "git_commit": run.get("git_commit"), "steps": st["step"],
@@ -153,6 +158,24 @@ def main(argv=None):
                    "parity_max_abs_diff": par,
                    "graph": "translation_net.TranslationGraph" if args.torch_graph else "translation_graph.LeanTranslationGraph"},
     }
+    write_and_score(args, out, cfg, extra)
+    print(f"parity torch vs onnxruntime (max abs diff): {par}")
+    return 0
+
+
+def fusion_block(args):
+    block = {"low": DEFAULT_LOW, "high": DEFAULT_HIGH, "foot_weight": args.foot_weight, "stride_gain": args.stride_gain,
+             "foot_weight_chosen_by": args.chosen_by or (
+                 f"python -m models.translation_fusion --checkpoint {args.checkpoint} "
+                 "(training split's walking/running clips: lowest drift with foot skating <= 1 cm/s)"
+                 if args.foot_weight != DEFAULT_FOOT_WEIGHT else "TransPose's plain fusion")}
+    if args.fusion_anchor is not None:
+        block["chosen_with_anchor"] = args.fusion_anchor
+    return block
+
+
+def write_and_score(args, out, cfg, extra):
+    """Write the card, link it, score it (unless --no-metrics) and write it again with the metrics."""
     card_path = out.with_suffix(".json")
     write_card(out, card_path, version=args.version, name="translation", fps=60, **extra)
     if not args.no_link:
@@ -172,7 +195,25 @@ def main(argv=None):
         extra["metrics"]["seconds"] = round(time.time() - t0, 1)
         write_card(out, card_path, version=args.version, name="translation", fps=60, **extra)
     print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB, sha256 {sha256_file(out)[:12]}...) and {card_path}")
-    print(f"parity torch vs onnxruntime (max abs diff): {par}")
+
+
+def card_only(args, argv):
+    """--card-only: the graph stays byte for byte; its card gets the new fusion and metrics."""
+    out = Path(args.out)
+    card_path = out.with_suffix(".json")
+    if not out.is_file() or not card_path.is_file():
+        raise SystemExit(f"--card-only needs {out} and its card {card_path}")
+    old = json.loads(card_path.read_text())
+    if old.get("sha256") != sha256_file(out):
+        raise SystemExit(f"{card_path}: its sha256 is not {out}'s, so its training record is not this graph's")
+    extra = {k: old[k] for k in ("kind", "description", "bytes", "io", "command", "commit", "training") if k in old}
+    extra["fusion"] = fusion_block(args)
+    extra["export"] = dict(old.get("export") or {})
+    extra["export"]["graph_exported_by"] = extra["export"].get("graph_exported_by") or extra["export"].get("command")
+    extra["export"]["command"] = "python -m models.translation_export " + " ".join(
+        argv if argv is not None else sys.argv[1:])
+    extra["export"]["card_rewritten_from"] = old.get("version")
+    write_and_score(args, out, (old.get("training") or {}).get("config") or {}, extra)
     return 0
 
 

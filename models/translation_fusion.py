@@ -1,8 +1,9 @@
 """Choose the fusion's foot_weight and stride_gain (gaip_blender.root_motion) for a translation checkpoint.
 
-    python -m models.translation_fusion --checkpoint runs/translation/best.pt [--cache cache/corpus]
+    python -m models.translation_fusion (--checkpoint runs/translation/best.pt | --onnx models/translation.onnx)
+           [--cache cache/corpus]
            [--weights 1,0.95,0.9,0.85,0.8] [--max-skate 1.0] [--report-holdout]
-           [--foot-lock] [--max-angle-cost DEG] [--gains 1,1.04,1.08]
+           [--foot-lock] [--max-angle-cost DEG] [--gains 1,1.04,1.08] [--anchor STRENGTH]
 
 On the walking and running clips of the training split (never the held-out, validation or cross-lab
 ones, which the figures are reported on), for each foot_weight: drift and foot skating of the fused
@@ -16,7 +17,9 @@ fusion leaves sliding, so a lower weight may pay off) and adds its angle cost, t
 error of the locked legs' pose minus the unlocked one's (mocap_data.metrics, degrees); the choice then
 also needs that cost at or under --max-angle-cost. --gains adds stride_gain to the grid (every weight with
 every gain; the choice is then a pair, passed to models.translation_export as --foot-weight and
---stride-gain).
+--stride-gain). --anchor fuses the root from the sensor-anchored pose's feet and locks that pose, as the
+engine does when it anchors (gaip_blender.sensor_anchor); the translation graph still gets the graph's
+own joints.
 """
 import argparse
 import sys
@@ -27,6 +30,7 @@ import torch
 from gaip_mocap.gaip_blender import root_motion
 from gaip_mocap.gaip_blender.fk import root_relative_joints
 from gaip_mocap.gaip_blender.foot_lock import lock_take
+from gaip_mocap.gaip_blender.sensor_anchor import check_strength
 from gaip_mocap.mocap_data import translation_metrics as TM
 from gaip_mocap.mocap_data.activity import LOCOMOTION, activity_of
 from gaip_mocap.mocap_data.metrics import global_angle_errors
@@ -37,20 +41,32 @@ from .translation_train import predict
 from .translation_export import load_checkpoint
 
 
+def onnx_predictor(model):
+    """predict() through a translation graph (gaip_blender.translation.TranslationModel) instead of a
+    checkpoint's network: the same (contact, velocity) of a whole clip, offline."""
+    def run(clip):
+        contact, velocity = model.run(clip["ori"][None], clip["acc"][None], clip["joints"][None])
+        return contact[0], velocity[0]
+    return run
+
+
 def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,)):
     """{weight: aggregate metrics} of the fused trajectories of prepared clips ({(weight, gain): ...} when
     more than one gain); with lock (clips prepared with keep_pose) the feet are the foot lock's and
-    "angle_cost_deg" joins the metrics."""
-    preds = [(c, *predict(net, c)) for c in clips]
+    "angle_cost_deg" joins the metrics. net: a TranslationNet, or a callable clip -> (contact, velocity)
+    (onnx_predictor)."""
+    run = net if callable(net) and not isinstance(net, torch.nn.Module) else (lambda c: predict(net, c))
+    preds = [(c, *run(c)) for c in clips]
     # the unlocked pose's angle error does not depend on the fusion: once per clip
     unlocked = [float(global_angle_errors(c["pose"], c["true_pose"]).mean()) if lock else None for c in clips]
     out = {}
     for w, g in [(w, g) for w in weights for g in gains]:
         rows = []
         for (c, contact, v), base in zip(preds, unlocked):
-            trans = root_motion.take_translation(contact, v, c["joints"], fps, foot_weight=w, stride_gain=g)
+            fused = c.get("fuse_joints", c["joints"])   # the anchored pose's, when the clips were anchored
+            trans = root_motion.take_translation(contact, v, fused, fps, foot_weight=w, stride_gain=g)
             if not lock:
-                rows.append(TM.sequence_metrics(trans, c["joints"], c["true_joints"], fps))
+                rows.append(TM.sequence_metrics(trans, fused, c["true_joints"], fps))
                 continue
             locked = lock_take(c["pose"], trans, contact)
             row = TM.sequence_metrics(trans, root_relative_joints(locked), c["true_joints"], fps)
@@ -77,7 +93,10 @@ def _line(w, a):
 def main(argv=None):
     from gaip_mocap.gaip_blender.engine import Engine
     ap = argparse.ArgumentParser(prog="python -m models.translation_fusion", description=__doc__.split("\n")[0])
-    ap.add_argument("--checkpoint", required=True)
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--checkpoint", help="a translation training checkpoint (runs/<name>/best.pt)")
+    src.add_argument("--onnx", help="a translation graph with its card instead (e.g. models/translation.onnx): "
+                                    "the same predictions, for choosing a fusion again without the checkpoint")
     ap.add_argument("--cache", default="cache/corpus")
     ap.add_argument("--pose-model", default="models/gaip.onnx")
     ap.add_argument("--weights", default="1,0.95,0.9,0.85,0.8")
@@ -87,16 +106,23 @@ def main(argv=None):
     ap.add_argument("--max-angle-cost", type=float, default=0.3,
                     help="with --foot-lock: the largest angle cost (deg) a chosen weight may have")
     ap.add_argument("--gains", default="1", help="stride gains to try with every weight (default 1)")
+    ap.add_argument("--anchor", type=check_strength, default=0.0, metavar="STRENGTH",
+                    help="fuse from (and lock) the sensor-anchored pose, as the engine does at that strength "
+                         "(gaip_blender.sensor_anchor; default 0: the graph's own joints, as for 1.3.0)")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
-    graph, _ = load_checkpoint(args.checkpoint)
-    engine = Engine(args.pose_model, translation=False, smooth=0)  # the joints the fusion gets at run time
+    if args.checkpoint:
+        net = load_checkpoint(args.checkpoint)[0].net
+    else:
+        from gaip_mocap.gaip_blender.translation import TranslationModel
+        net = onnx_predictor(TranslationModel(args.onnx, threads=1))
+    engine = Engine(args.pose_model, translation=False, smooth=0, anchor=0)  # the joints the fusion gets at run time
     lock = args.foot_lock
-    clips = [prepare(c, engine, lock) for c in read_cache(args.cache, "train")
+    clips = [prepare(c, engine, lock, args.anchor) for c in read_cache(args.cache, "train")
              if not is_holdout(c) and activity_of(c.get("file", "")) in LOCOMOTION]
     weights = [float(w) for w in args.weights.split(",")]
     gains = [float(g) for g in args.gains.split(",")]
-    results = grid(graph.net, clips, weights, lock=lock, gains=gains)
+    results = grid(net, clips, weights, lock=lock, gains=gains)
     for w, a in results.items():
         print(_line(w, a))
     best = choose(results, args.max_skate, args.max_angle_cost if lock else None)
@@ -105,10 +131,10 @@ def main(argv=None):
           f"skating <= {args.max_skate:g} cm/s" + (f" after the foot lock, angle cost <= {args.max_angle_cost:g} deg"
                                                    if lock else "") + ")")
     if args.report_holdout:
-        held = [prepare(c, engine, lock) for c in read_cache(args.cache, "train")
+        held = [prepare(c, engine, lock, args.anchor) for c in read_cache(args.cache, "train")
                 if is_holdout(c) and not c.get("mirrored") and activity_of(c.get("file", "")) in LOCOMOTION]
         print(f"held-out walking/running ({len(held)} clips; not part of the choice):")
-        for w, a in grid(graph.net, held, weights, lock=lock, gains=gains).items():
+        for w, a in grid(net, held, weights, lock=lock, gains=gains).items():
             print("  " + _line(w, a))
     return 0
 

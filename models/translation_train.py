@@ -111,7 +111,7 @@ def main(argv=None):
     torch.set_num_threads(int(cfg.get("threads", 2)))
     torch.manual_seed(cfg["seed"])
     pose_model = args.pose_model or cfg.get("pose_model", "models/gaip.onnx")
-    engine = Engine(pose_model, threads=int(cfg.get("threads", 2)), smooth=0, foot_lock=False)  # the graph's joints, as at run time
+    engine = Engine(pose_model, threads=int(cfg.get("threads", 2)), smooth=0, foot_lock=False, anchor=0)  # the graph's joints, as at run time
     t_load = time.time()
     train, val, holdout = load_splits(args.cache or dc["cache"], engine, dc.get("mirror", True),
                                       args.synthetic, cfg["seed"], dc.get("train_split", "train"))

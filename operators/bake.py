@@ -9,6 +9,7 @@ from bpy_extras.io_utils import ImportHelper
 from ..gaip_blender.errors import GaipError
 from ..gaip_blender.importers import formats
 from ..gaip_blender.output_smoothing import DEFAULT_SIGMA
+from ..gaip_blender.sensor_anchor import DEFAULT_STRENGTH
 from ..blender import baking
 from ..blender.armature import SCHEME_ITEMS, select_only
 
@@ -44,7 +45,7 @@ def run_bake(op, context, paths, bvh_dir=None):
     """Shared by the import and batch operators: bake, progress, report. Returns the operator set."""
     try:
         engine = baking.get_engine(baking.preferred_model(op.model_path), smooth=op.smoothing,
-                                   foot_lock=op.foot_lock)
+                                   foot_lock=op.foot_lock, anchor=op.anchoring)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
@@ -100,6 +101,11 @@ class BakeSettings:
     foot_lock: bpy.props.BoolProperty(name="Foot lock", default=True,
                                       description="Keep a foot that is on the ground where it landed, by turning "
                                                   "hip and knee (with root translation only)")
+    anchoring: bpy.props.FloatProperty(name="Sensor anchoring", default=DEFAULT_STRENGTH, min=0.0, max=1.0,
+                                       subtype='FACTOR',
+                                       description="How far each bone that wears a sensor (forearms, lower legs, "
+                                                   "head) turns to the orientation its sensor measures (0: as "
+                                                   "the network predicts it)")
 
     def draw_settings(self, layout):
         layout.prop(self, "mode", expand=False)
@@ -108,6 +114,7 @@ class BakeSettings:
             layout.prop(self, "scheme")
         layout.prop(self, "model_path")
         layout.prop(self, "smoothing")
+        layout.prop(self, "anchoring")
         layout.prop(self, "translation")
         if self.translation == 'ON':
             layout.prop(self, "floor")

@@ -18,6 +18,7 @@ from ..gaip_blender.errors import GaipError, InputError
 from ..gaip_blender.skeleton import IMU_NAMES
 from ..gaip_blender.importers import formats
 from ..gaip_blender.output_smoothing import DEFAULT_SIGMA
+from ..gaip_blender.sensor_anchor import DEFAULT_STRENGTH
 from ..gaip_blender.takefile import EXTENSION
 from ..blender import baking, live_runtime, live_tick
 from .bake import TRANSLATION_ITEMS
@@ -74,6 +75,12 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
                                       description="Keep a foot that is on the ground where it landed, by turning "
                                                   "hip and knee (with root translation; applies from the next "
                                                   "connect and to re-solves)")
+    anchoring: bpy.props.FloatProperty(name="Sensor anchoring", default=DEFAULT_STRENGTH, min=0.0, max=1.0,
+                                       subtype='FACTOR',
+                                       description="How far each bone that wears a sensor (forearms, lower legs, "
+                                                   "head) turns to the orientation its sensor measures (0: as the "
+                                                   "network predicts it; applies from the next connect and to "
+                                                   "re-solves)")
     takes_dir: bpy.props.StringProperty(name="Takes folder", subtype='DIR_PATH',
                                         description="Where takes are written (empty: the preferences' take folder, "
                                         "else gaip_takes beside the .blend, or in Blender's user data folder "
@@ -148,7 +155,7 @@ class GAIP_OT_live_connect(bpy.types.Operator):
         engine = None
         try:
             engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing,
-                                       foot_lock=s.foot_lock)
+                                       foot_lock=s.foot_lock, anchor=s.anchoring)
         except GaipError as exc:
             self.report({'WARNING'}, f"live preview is off (recording still works): {exc}")
         sess = LiveSession(specs, engine=engine)
@@ -400,7 +407,7 @@ def rebake(op, context, mode):
     s = settings(context)
     try:
         engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing,
-                                   foot_lock=s.foot_lock)
+                                   foot_lock=s.foot_lock, anchor=s.anchoring)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}

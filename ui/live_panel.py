@@ -77,6 +77,7 @@ class GAIP_PT_live(bpy.types.Panel):
         col.prop(s, "model_path")
         layout.prop(s, "target")
         layout.prop(s, "smoothing")
+        layout.prop(s, "anchoring")
         row = layout.row(align=True)
         row.prop(s, "translation", text="Root")
         if s.translation == 'ON':

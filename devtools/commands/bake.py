@@ -2,7 +2,7 @@
 
   python -m gaip_blender bake INPUT... --out takes.blend [--mode online|offline] [--armature NAME|new]
          [--bvh-dir DIR] [--fbx-dir DIR] [--model MODEL.onnx] [--scheme smpl|smplx|fbx] [--threads N]
-         [--translation on|off|inplace] [--floor] [--smooth SIGMA] [--foot-lock on|off]
+         [--translation on|off|inplace] [--floor] [--smooth SIGMA] [--foot-lock on|off] [--anchor STRENGTH]
 
 INPUT: IMU files (.gtake, DIP-IMU .pkl, Xsens .mvnx, .csv) or folders searched for them. Each file
 becomes one Action named after it (its file name without extension) on one armature: `new` (default)
@@ -20,6 +20,8 @@ feet at or above the rest pose's floor (off by default: heights come from the es
 the output smoothing (a Gaussian of SIGMA frames over time on the pose; 0: the network's raw output).
 --foot-lock (default on) keeps each foot the contact head puts on the ground where it landed, by IK of hip
 and knee, whenever the root is translated (gaip_blender.foot_lock); off keys the legs as the pose has them.
+--anchor sets the sensor anchoring strength (gaip_blender.sensor_anchor: each sensor bone turns that share of
+the way to its measured orientation; default 1, 0: the network's own sensor bones).
 """
 import sys
 import time
@@ -29,6 +31,7 @@ from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.importers import formats
 from gaip_mocap.gaip_blender.root_motion import KEY_MODES
 
+from .anchor_option import add_anchor_argument
 from .foot_lock_option import add_foot_lock_argument, foot_lock_of
 from .smooth_option import add_smooth_argument
 
@@ -53,6 +56,7 @@ def add_arguments(parser):
                         help="keep the feet at or above the floor (default: heights from the estimate)")
     add_smooth_argument(parser)
     add_foot_lock_argument(parser)
+    add_anchor_argument(parser)
     parser.add_argument("--lock-timeout", type=float, default=120.0, metavar="SECONDS",
                         help="how long to wait for other writers of --out (default 120); after that the baked "
                              "takes are saved beside it and the run fails, naming that file")
@@ -109,7 +113,7 @@ def run(args):
         if args.out.is_file():
             print(f"opened {args.out} (adding to it)")
         engine = baking.get_engine(args.model, threads=args.threads, smooth=getattr(args, "smooth", None),
-                                     foot_lock=foot_lock_of(args))
+                                     foot_lock=foot_lock_of(args), anchor=getattr(args, "anchor", None))
         scene = bpy.context.scene
         target = baking.NEW if args.armature == "new" else args.armature
         n = len(paths)

@@ -27,7 +27,9 @@ share of a push is measured stream against stream, the engine's against the same
 pushed alternately frame by frame so both see the same machine load: JSON online_smoothed_p50_ms,
 online_smoothed_p99_ms, online_unsmoothed_p50_ms, online_unsmoothed_p99_ms. The foot lock
 (gaip_blender.foot_lock, on with translation) likewise: online_locked_p50_ms, online_locked_p99_ms,
-online_unlocked_p50_ms, online_unlocked_p99_ms.
+online_unlocked_p50_ms, online_unlocked_p99_ms. Sensor anchoring (gaip_blender.sensor_anchor, on by
+default) likewise: online_anchored_p50_ms, online_anchored_p99_ms, online_unanchored_p50_ms,
+online_unanchored_p99_ms.
 """
 import json
 import tempfile
@@ -297,6 +299,7 @@ def run(args):
         smooth = setting_share(engine, 300 if quick else 3000, smooth=0.0) if engine.smooth else None
         locked = setting_share(engine, 300 if quick else 3000, foot_lock=False) \
             if engine.translation is not None and engine.foot_lock else None
+        anchored = setting_share(engine, 300 if quick else 3000, anchor=0.0) if engine.anchor else None
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
         bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
@@ -314,6 +317,10 @@ def run(args):
     if locked is not None:
         for key, v in zip(("online_locked_p50_ms", "online_locked_p99_ms", "online_unlocked_p50_ms",
                            "online_unlocked_p99_ms"), locked):
+            res[key] = v
+    if anchored is not None:
+        for key, v in zip(("online_anchored_p50_ms", "online_anchored_p99_ms", "online_unanchored_p50_ms",
+                           "online_unanchored_p99_ms"), anchored):
             res[key] = v
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
@@ -334,6 +341,9 @@ def run(args):
     if locked is not None:
         print(f"{'   foot lock, pushed in turn':<34} p50 {locked[0]:.2f} / p99 {locked[1]:.2f} ms locked, "
               f"p50 {locked[2]:.2f} / p99 {locked[3]:.2f} ms without")
+    if anchored is not None:
+        print(f"{'   sensor anchoring, pushed in turn':<34} p50 {anchored[0]:.2f} / p99 {anchored[1]:.2f} ms anchored "
+              f"(strength {engine.anchor:g}), p50 {anchored[2]:.2f} / p99 {anchored[3]:.2f} ms without")
     if tr_fps is None:
         print(f"   (no translation model: {engine.translation_note})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))

@@ -3,7 +3,7 @@
   python -m gaip_blender evaluate --model MODEL.onnx --source PATH... [--skeleton-map JSON]
          [--mode offline|online] [--noise SPEC] [--seed N] [--json OUT] [--smpl-model SMPL.npz]
          [--calibrate | --no-calibrate] [--tpose-deg D] [--hold-deg D] [--online-blend on|off]
-         [--smooth SIGMA] [--foot-lock on|off]
+         [--smooth SIGMA] [--foot-lock on|off] [--anchor STRENGTH]
 
 --calibrate puts the live calibration in the loop (mocap sources only): the hold and T-pose the wizard
 asks for are synthesised with the take's own sensors (same seed: same mounting offsets, bias and site
@@ -28,6 +28,8 @@ as {mean, std}, for scale: mocap jitters too). Metrics: mocap_data.metrics (SIP,
 100 m/s^3; mesh error only with --smpl-model, your own SMPL .npz, else null). Per-sequence means, then the mean
 and std over sequences. --foot-lock (default on, as in a bake) scores the legs the foot lock keys when the
 model has a root translation (gaip_blender.foot_lock); the JSON says under "foot_lock" whether it acted.
+--anchor (default the engine's) turns each sensor bone towards its measured orientation
+(gaip_blender.sensor_anchor; 0 scores the network's own sensor bones); the JSON records it under "anchor".
 A file that fails is reported and skipped; the exit status is then 1.
 Root translation (devtools/translation_report.py, mocap_data.translation_metrics): root_err_cm,
 drift_pct and foot_skate_cm_s join the metrics, scored beside two baselines (in place; the pelvis
@@ -43,6 +45,7 @@ import numpy as np
 
 from gaip_mocap.gaip_blender.errors import GaipError, InputError, ModelError
 
+from .anchor_option import add_anchor_argument
 from .foot_lock_option import add_foot_lock_argument, foot_lock_of
 from .smooth_option import add_smooth_argument
 
@@ -67,6 +70,7 @@ def add_arguments(parser):
                              "does) or read index 20 alone (off, the paper's protocol)")
     add_smooth_argument(parser)
     add_foot_lock_argument(parser)
+    add_anchor_argument(parser)
     parser.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
                         help="synthesise a calibration session and calibrate the take's raw readings before "
                              "scoring (default: on for --noise field, else off)")
@@ -235,7 +239,8 @@ def run(args):
         session_from(args.tpose_deg, args.hold_deg)   # checked before any work
     engine = Engine(args.model, args.card, threads=args.threads,
                     online_blend=getattr(args, "online_blend", "on") == "on",
-                    smooth=getattr(args, "smooth", None), foot_lock=foot_lock_of(args))  # verified before any work
+                    smooth=getattr(args, "smooth", None), foot_lock=foot_lock_of(args),
+                    anchor=getattr(args, "anchor", None))  # verified before any work
     items = collect(args.source)
     per_seq, failures = evaluate(engine, items, args, realism)
     if not per_seq:
@@ -245,6 +250,7 @@ def run(args):
     if args.mode == "online":
         result["online_blend"] = engine.online_blend
     result["smooth"] = engine.smooth
+    result["anchor"] = engine.anchor
     result["foot_lock"] = engine.foot_lock and engine.translation is not None   # what the scored pose had
     tj = [s["truth_jitter"] for s in per_seq]
     result["truth_jitter"] = {"mean": float(np.mean(tj)), "std": float(np.std(tj))}

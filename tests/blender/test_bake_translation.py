@@ -219,3 +219,31 @@ def test_the_foot_lock_setting_reaches_the_keys(extension, shipped_engine):
     assert np.abs(heads[:, 1:] - feet @ SMPL_TO_BLENDER.T).max() < MM
     locked = ext.gaip_blender.take_solve.solve_take(WALK, shipped_engine, "offline")
     assert np.abs(rel(locked.pose) - rel(free.pose)).max() > 0.01        # the check can tell them apart
+
+
+def test_the_sensor_anchoring_setting_reaches_the_keys(extension, shipped_engine):
+    """Bake > Sensor anchoring 0 keys the network's own forearms and shins: the wrists and ankles Blender
+    evaluates are those of the engine without anchoring; by default (1) they sit where the sensors put the
+    bones instead, which is closer to what the sensors measure."""
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    assert bpy.ops.gaip.import_imu_take(filepath=str(WALK), mode='OFFLINE', target='__NEW__',
+                                        anchoring=0.0) == {'FINISHED'}
+    obj = bpy.context.view_layer.objects.active
+    solve_take = ext.gaip_blender.take_solve.solve_take
+    plain = solve_take(WALK, ext.blender.baking.get_engine(None, anchor=0.0), "offline")
+    names, joints = ("L_Wrist", "R_Wrist", "L_Ankle", "R_Ankle"), [20, 21, 7, 8]
+    heads = np.array([world_heads(obj, names, f) for f in range(1, len(plain) + 1)])
+    rel = ext.gaip_blender.fk.root_relative_joints
+    want = (REST_OFFSETS[0] + plain.trans)[:, None] + rel(plain.pose)[:, joints]
+    assert np.abs(heads - want @ SMPL_TO_BLENDER.T).max() < MM
+    anchored = solve_take(WALK, shipped_engine, "offline")
+    assert np.abs(rel(anchored.pose)[:, joints] - rel(plain.pose)[:, joints]).max() > 0.01
+    ori = ext.gaip_blender.importers.load_imu_file(WALK).require_calibrated()
+    fk = ext.gaip_blender.fk.forward_kinematics
+    geodesic = ext.gaip_blender.rotations.geodesic_angle
+
+    def off(pose):
+        glob, _ = fk(pose.astype(np.float64))
+        return np.degrees(geodesic(glob[:, [18, 19, 4, 5, 15]], np.asarray(ori[:, :5], np.float64))).mean()
+
+    assert off(anchored.pose) < 0.5 * off(plain.pose)

@@ -30,7 +30,7 @@ def mean_angle_deg(a, b):
 
 
 def test_model_loads_and_verifies(tiny_model):
-    eng = Engine(*tiny_model, smooth=0)  # the graph's own output: its root is the pelvis sensor
+    eng = Engine(*tiny_model, smooth=0, anchor=0)  # the graph's own output: its root is the pelvis sensor
     assert eng.card["version"].startswith("test-")
     assert eng.session.get_session_options().intra_op_num_threads == 1
     ori, acc = random_take(40)
@@ -150,7 +150,7 @@ def _direct(eng, ori, acc, i):
 
 
 def test_online_without_blend_equals_direct_window_evaluation(tiny_model):
-    eng = Engine(*tiny_model, online_blend=False, smooth=0)
+    eng = Engine(*tiny_model, online_blend=False, smooth=0, anchor=0)
     num = 60
     ori, acc = random_take(num, seed=5)
     streamed, _ = _streamed(eng, ori, acc)
@@ -169,7 +169,7 @@ def test_online_blend_is_the_weighted_mean_of_the_windows_holding_the_frame(tiny
     from gaip_mocap.gaip_blender import engine as engine_module
     from gaip_mocap.gaip_blender.rotations import gram_schmidt
 
-    eng = Engine(*tiny_model, smooth=0)  # the blend alone (output smoothing: test_output_smoothing.py)
+    eng = Engine(*tiny_model, smooth=0, anchor=0)  # the blend alone (output smoothing: test_output_smoothing.py)
     num = 60
     ori, acc = random_take(num, seed=5)
     streamed, joints = _streamed(eng, ori, acc)
@@ -179,7 +179,7 @@ def test_online_blend_is_the_weighted_mean_of_the_windows_holding_the_frame(tiny
         sol = eng.solve(ori, acc, mode="online")
     finally:
         engine_module.ONLINE_BATCH = batch
-    plain = Engine(*tiny_model, online_blend=False, smooth=0).solve_online(ori, acc)
+    plain = Engine(*tiny_model, online_blend=False, smooth=0, anchor=0).solve_online(ori, acc)
     for i in (0, 1, 3, 16, 17, 20, 31, 32, num - 6, num - 1):
         total, weight, jsum = np.zeros((24, 3, 3)), 0.0, np.zeros((24, 3))
         for j, w in enumerate((5, 4, 3, 2, 1)):
@@ -277,7 +277,7 @@ def test_stream_waits_for_every_sensor(tiny_model):
 
 
 def test_joint_output_matches_fk_of_pose(tiny_model):
-    eng = Engine(*tiny_model, smooth=0)
+    eng = Engine(*tiny_model, smooth=0, anchor=0)
     ori, acc = random_take(30)
     sol = eng.solve(ori, acc)
     _, pos = forward_kinematics(sol.pose.astype(np.float64))

@@ -47,8 +47,9 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
     assert rc == 0
     res = json.loads(out.read_text())
     assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence", "baselines",
-                        "translation", "smooth", "truth_jitter", "foot_lock"}
+                        "translation", "smooth", "truth_jitter", "foot_lock", "anchor"}
     assert res["foot_lock"] is False       # the tiny model has no root translation: nothing to lock
+    assert res["anchor"] == Engine(*tiny_model).anchor == 1.0
     assert res["mode"] == "offline" and res["sequences"] == 2 and res["frames"] == 160
     assert res["smooth"] == Engine(*tiny_model).smooth > 0
     want = [jitter_of_positions(joint_positions(t[2]), 60.0) / 100 for t in (a, b)]
@@ -74,15 +75,34 @@ def test_smooth_zero_scores_the_raw_output_and_is_recorded(tmp_path, tiny_model)
     out = {s: tmp_path / f"s{s}.json" for s in ("0", "2.5")}
     for s, path in out.items():
         assert main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "a.gtake"),
-                     "--smooth", s, "--json", str(path)]) == 0
+                     "--smooth", s, "--anchor", "0", "--json", str(path)]) == 0
     res = {s: json.loads(p.read_text()) for s, p in out.items()}
-    assert res["0"]["smooth"] == 0.0 and res["2.5"]["smooth"] == 2.5
+    assert res["0"]["smooth"] == 0.0 and res["2.5"]["smooth"] == 2.5 and res["0"]["anchor"] == 0.0
     for s, sigma in (("0", 0), ("2.5", 2.5)):
-        want = sequence_metrics(Engine(*tiny_model, smooth=sigma).solve_offline(a[0], a[1]), a[2])
+        want = sequence_metrics(Engine(*tiny_model, smooth=sigma, anchor=0).solve_offline(a[0], a[1]), a[2])
         assert res[s]["per_sequence"][0]["jitter"] == pytest.approx(want["jitter"], rel=1e-5)
     assert res["2.5"]["metrics"]["jitter"]["mean"] < 0.5 * res["0"]["metrics"]["jitter"]["mean"]
     with pytest.raises(SystemExit):
         main(["evaluate", "--model", str(tiny_model[0]), "--source", str(a), "--smooth", "-1"])
+
+
+def test_anchor_sets_the_sensor_anchoring_that_is_scored_and_recorded(tmp_path, tiny_model):  # noqa: F811
+    a = write_gt_take(tmp_path / "a.gtake", 90, 1)
+    res = {}
+    for strength in ("0", "0.5", "1"):
+        path = tmp_path / f"a{strength}.json"
+        assert main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "a.gtake"),
+                     "--anchor", strength, "--json", str(path)]) == 0
+        res[strength] = json.loads(path.read_text())
+        assert res[strength]["anchor"] == float(strength)
+        want = sequence_metrics(Engine(*tiny_model, anchor=float(strength)).solve_offline(a[0], a[1]), a[2])
+        assert res[strength]["per_sequence"][0]["ang_deg"] == pytest.approx(want["ang_deg"], rel=1e-5)
+    # the tiny model's sensor bones are far from its sensors: anchoring them to the truth's lowers the error
+    angles = [res[s]["metrics"]["ang_deg"]["mean"] for s in ("0", "0.5", "1")]
+    assert angles[0] > angles[1] > angles[2]
+    for bad in ("-0.5", "1.5", "strong"):
+        with pytest.raises(SystemExit):
+            main(["evaluate", "--model", str(tiny_model[0]), "--source", str(a), "--anchor", bad])
 
 
 def test_mesh_error_with_a_user_smpl_model(tmp_path, tiny_model):  # noqa: F811

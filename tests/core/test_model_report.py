@@ -54,27 +54,33 @@ def test_a_cell_is_reused_only_when_newer_than_its_model_and_made_with_the_same_
     model = tmp_path / "m.onnx"
     model.write_bytes(b"x")
     path = tmp_path / "val_none_online.json"
-    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": 1.5}))
+    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": 1.5, "anchor": 1.0}))
     os.utime(model, (1000, 1000))
     assert MR.reusable(path, model, "online", True, 1.5)
     assert not MR.reusable(path, model, "online", False, 1.5)
     assert not MR.reusable(path, model, "online", True, 0.0)      # another smoothing: recomputed
-    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": MR.DEFAULT_SIGMA + 1}))
+    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": MR.DEFAULT_SIGMA + 1, "anchor": 1.0}))
     assert not MR.reusable(path, model, "online", True)           # the default is the engine's
-    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": MR.DEFAULT_SIGMA}))
+    path.write_text(json.dumps({"mode": "online", "online_blend": True, "smooth": MR.DEFAULT_SIGMA, "anchor": 1.0}))
     assert MR.reusable(path, model, "online", True)
     path.write_text(json.dumps({"mode": "online"}))  # written before the blend and smoothing: index 20, raw
-    assert MR.reusable(path, model, "online", False, 0.0) and not MR.reusable(path, model, "online", True, 0.0)
-    assert not MR.reusable(path, model, "online", False, 1.5)
+    assert MR.reusable(path, model, "online", False, 0.0, anchor=0.0)
+    assert not MR.reusable(path, model, "online", True, 0.0, anchor=0.0)
+    assert not MR.reusable(path, model, "online", False, 1.5, anchor=0.0)
     off = tmp_path / "val_none_offline.json"
     off.write_text(json.dumps({"mode": "offline"}))
-    assert MR.reusable(off, model, "offline", True, 0.0) and MR.reusable(off, model, "offline", False, 0.0)
-    assert not MR.reusable(off, model, "offline", True, 1.5)
-    assert not MR.reusable(off, model, "offline", True, 0.0, foot_lock=True)   # written before the lock: none
+    assert MR.reusable(off, model, "offline", True, 0.0, anchor=0.0)
+    assert MR.reusable(off, model, "offline", False, 0.0, anchor=0.0)
+    assert not MR.reusable(off, model, "offline", True, 1.5, anchor=0.0)
+    assert not MR.reusable(off, model, "offline", True, 0.0, foot_lock=True, anchor=0.0)   # before the lock: none
+    assert not MR.reusable(off, model, "offline", True, 0.0)          # written before anchoring: none (0), not 1
     off.write_text(json.dumps({"mode": "offline", "foot_lock": True}))
-    assert MR.reusable(off, model, "offline", True, 0.0, foot_lock=True)
-    assert not MR.reusable(off, model, "offline", True, 0.0)                   # the default is off
+    assert MR.reusable(off, model, "offline", True, 0.0, foot_lock=True, anchor=0.0)
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.0)                   # the default is off
+    off.write_text(json.dumps({"mode": "offline", "anchor": 0.5}))
+    assert MR.reusable(off, model, "offline", True, 0.0, anchor=0.5)
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=1.0)   # another strength: recomputed
     off.write_text(json.dumps({"mode": "offline"}))
     os.utime(model, None)  # the model is newer than its cells: everything is recomputed
     os.utime(off, (1000, 1000))
-    assert not MR.reusable(off, model, "offline", True, 0.0)
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.0)

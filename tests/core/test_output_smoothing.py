@@ -30,8 +30,8 @@ def test_taps_reach_three_sigma_but_never_past_the_windows_future():
 
 def test_offline_smoothing_is_the_centred_weighted_mean_with_odd_reflections_past_the_ends(tiny_model):
     ori, acc = random_take(50, seed=11)
-    raw = Engine(*tiny_model, smooth=0).solve(ori, acc)
-    sol = Engine(*tiny_model, smooth=SIGMA).solve(ori, acc)
+    raw = Engine(*tiny_model, smooth=0, anchor=0).solve(ori, acc)
+    sol = Engine(*tiny_model, smooth=SIGMA, anchor=0).solve(ori, acc)
     r, _ = S.taps(SIGMA)
     num = len(ori)
     x = raw.pose.astype(np.float64)
@@ -61,10 +61,10 @@ def test_online_smoothing_uses_handed_out_past_and_the_newest_windows_future(tin
     batched take (across batch boundaries) agree with it."""
     from gaip_mocap.gaip_blender import engine as engine_module
 
-    eng = Engine(*tiny_model, smooth=SIGMA)
+    eng = Engine(*tiny_model, smooth=SIGMA, anchor=0)
     num = 60
     ori, acc = random_take(num, seed=5)
-    handed = Engine(*tiny_model, smooth=0).solve(ori, acc, mode="online")
+    handed = Engine(*tiny_model, smooth=0, anchor=0).solve(ori, acc, mode="online")
     stream = eng.stream()
     streamed = [p for p in (stream.push(ori[t], acc[t]) for t in range(num)) if p is not None] + stream.flush()
     batch = engine_module.ONLINE_BATCH
@@ -143,7 +143,7 @@ def test_a_constant_pose_is_kept_and_frame_noise_is_cut():
 def test_sigma_zero_is_the_raw_output_and_the_default_is_on(tiny_model):
     ori, acc = random_take(40, seed=2)
     assert Engine(*tiny_model).smooth == S.DEFAULT_SIGMA > 0
-    raw = Engine(*tiny_model, smooth=0)
+    raw = Engine(*tiny_model, smooth=0, anchor=0)
     direct = raw.run_windows(ori[None].astype(np.float32), acc[None].astype(np.float32))[0][0]
     assert np.abs(raw.solve(ori, acc).pose - direct).max() < 1e-6
     assert np.abs(Engine(*tiny_model).solve(ori, acc).pose - direct).max() > 1e-3

@@ -10,6 +10,7 @@ import pytest
 from gaip_mocap.gaip_blender import root_motion
 from gaip_mocap.gaip_blender.engine import Engine
 from gaip_mocap.gaip_blender.errors import ModelError
+from gaip_mocap.gaip_blender.fk import root_relative_joints
 from gaip_mocap.gaip_blender.translation import NO_TRANSLATION, TranslationModel
 
 from onnx_fixture import random_take, tiny_model, tiny_pair  # noqa: F401
@@ -33,23 +34,28 @@ def test_the_pose_card_names_its_translation_graph(tiny_pair):  # noqa: F811
     assert Engine(pose, card, translation=False).translation is None
 
 
-@pytest.mark.parametrize("smooth", [0, 1.5])
-def test_offline_translation_is_fused_from_the_graph_outputs(tiny_pair, smooth):  # noqa: F811
-    """The fusion runs on the graph's own joints; a smoothed pose that is keyed gets its supporting foot
-    planted where the fused foot stood (root_motion.planted)."""
-    engine = Engine(*tiny_pair[:2], smooth=smooth)
+@pytest.mark.parametrize("smooth,anchor", [(0, 0), (1.5, 0), (0, 1.0)])
+def test_offline_translation_is_fused_from_the_graph_outputs(tiny_pair, smooth, anchor):  # noqa: F811
+    """The translation graph gets the graph's own joints; the fusion runs on them, or with sensor anchoring on
+    the anchored pose's joints; a smoothed or anchored pose that is keyed gets its supporting foot planted
+    where the fused foot stood (root_motion.planted)."""
+    from gaip_mocap.gaip_blender import sensor_anchor
+    engine = Engine(*tiny_pair[:2], smooth=smooth, anchor=anchor)
     ori, acc = random_take(200, 2)
     sol = engine.solve(ori, acc)
-    graph_joints = Engine(*tiny_pair[:2], smooth=0).solve(ori, acc, translation=False).joints
+    raw = Engine(*tiny_pair[:2], smooth=0, anchor=0).solve(ori, acc, translation=False)
+    graph_joints = raw.joints
+    fused = graph_joints if not anchor else \
+        root_relative_joints(sensor_anchor.anchor(raw.pose, ori.astype(np.float32), anchor)).astype(np.float32)
     assert sol.trans.shape == (200, 3) and sol.contact.shape == (200, 2)
     assert ((sol.contact >= 0) & (sol.contact <= 1)).all()
     tm = engine.translation
     c, v = tm.run(ori[None].astype(np.float32), acc[None].astype(np.float32), graph_joints[None])
-    expect = root_motion.take_translation(c[0], v[0], graph_joints, engine.fps, False, tm.low, tm.high,
+    expect = root_motion.take_translation(c[0], v[0], fused, engine.fps, False, tm.low, tm.high,
                                           tm.foot_weight, tm.stride_gain)
-    if smooth:
+    if smooth or anchor:
         assert np.abs(sol.joints - graph_joints).max() > 1e-3
-        expect = root_motion.planted(expect, c[0], sol.joints, graph_joints, tm.low, tm.high, tm.foot_weight)
+        expect = root_motion.planted(expect, c[0], sol.joints, fused, tm.low, tm.high, tm.foot_weight)
     else:
         assert np.abs(sol.joints - graph_joints).max() == 0
     np.testing.assert_allclose(sol.trans, expect, atol=1e-5)

@@ -10,7 +10,7 @@ from gaip_mocap.models import translation_fusion as TF  # noqa: E402
 from gaip_mocap.models.data import synthetic_clips  # noqa: E402
 from gaip_mocap.models.translation_data import prepare  # noqa: E402
 
-from onnx_fixture import tiny_model  # noqa: E402,F401
+from onnx_fixture import tiny_model, tiny_pair  # noqa: E402,F401
 
 
 def test_the_locked_grid_plants_the_feet_the_root_leaves_sliding(tiny_model, monkeypatch):  # noqa: F811
@@ -47,3 +47,29 @@ def test_a_grid_of_gains_is_keyed_by_pairs_and_the_gain_stretches_the_stride(tin
     assert set(res) == {(1.0, 1.0), (1.0, 1.5)}
     assert res[(1.0, 1.5)]["root_err_cm"]["mean"] != res[(1.0, 1.0)]["root_err_cm"]["mean"]
     assert TF.choose({(1.0, 1.0): res[(1.0, 1.0)]}, -1e9) == (1.0, 1.0)
+
+
+def test_anchored_clips_fuse_from_the_anchored_feet_and_feed_the_graph_its_own_joints(tiny_pair):  # noqa: F811
+    from gaip_mocap.gaip_blender import sensor_anchor
+    from gaip_mocap.gaip_blender.fk import root_relative_joints
+    from gaip_mocap.gaip_blender.translation import TranslationModel
+
+    engine = Engine(tiny_pair[0], translation=False, smooth=0, anchor=0)
+    clip = synthetic_clips(1, 120, 5)[0]
+    plain = prepare(clip, engine, keep_pose=True)
+    anchored = prepare(clip, engine, keep_pose=True, anchor=1.0)
+    assert "fuse_joints" not in plain
+    assert np.array_equal(anchored["joints"], plain["joints"])          # the translation graph's input
+    want = sensor_anchor.anchor(plain["pose"], plain["ori"], 1.0)
+    assert np.abs(anchored["pose"] - want).max() < 1e-5
+    assert np.abs(anchored["fuse_joints"] - root_relative_joints(want)).max() < 1e-5
+    assert np.abs(anchored["fuse_joints"] - plain["joints"]).max() > 1e-3
+    # the ONNX predictor is the graph run on the whole clip
+    model = TranslationModel(tiny_pair[2])
+    c, v = TF.onnx_predictor(model)(anchored)
+    c2, v2 = model.run(anchored["ori"][None], anchored["acc"][None], anchored["joints"][None])
+    assert np.array_equal(c, c2[0]) and np.array_equal(v, v2[0])
+    # and the grid fuses from fuse_joints: the two clips' drift differs only through it
+    grid_plain = TF.grid(TF.onnx_predictor(model), [plain], [1.0])[1.0]
+    grid_anch = TF.grid(TF.onnx_predictor(model), [anchored], [1.0])[1.0]
+    assert grid_plain["root_err_cm"]["mean"] != grid_anch["root_err_cm"]["mean"]

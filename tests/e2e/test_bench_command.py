@@ -26,12 +26,14 @@ def test_bench_quick_writes_the_documented_json(tiny_model, tmp_path):
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     figures = json.loads(out.read_text())
     # the tiny model has no translation graph: the translation flags say so and nothing else appears;
-    # output smoothing is on by default, so its stream-against-stream share is there
+    # output smoothing and sensor anchoring are on by default, so their stream-against-stream shares are there
     smooth = {"online_smoothed_p50_ms", "online_smoothed_p99_ms", "online_unsmoothed_p50_ms",
               "online_unsmoothed_p99_ms"}
-    assert set(figures) == KEYS | {"translation", "bake_10min_translation"} | smooth
-    assert all(figures[k] > 0 for k in KEYS | smooth)
-    assert "output smoothing, pushed in turn" in res.stdout
+    anchored = {"online_anchored_p50_ms", "online_anchored_p99_ms", "online_unanchored_p50_ms",
+                "online_unanchored_p99_ms"}
+    assert set(figures) == KEYS | {"translation", "bake_10min_translation"} | smooth | anchored
+    assert all(figures[k] > 0 for k in KEYS | smooth | anchored)
+    assert "output smoothing, pushed in turn" in res.stdout and "sensor anchoring, pushed in turn" in res.stdout
     assert figures["translation"] == 0.0 and figures["bake_10min_translation"] == 0.0
     for label in ("1. offline", "2. online p50", "online p99", "3. keys/s", "4. 10-minute take"):
         assert label in res.stdout
