@@ -56,10 +56,46 @@ def realtime_shortfall():
             sim.port_bytes(k % 6, k / 60.0)
         per_sample = (time.perf_counter() - t0) / n
         share = per_sample * 6 * 60  # of one core, for six sensors at 60 Hz
+        _REALTIME["share"] = share
         _REALTIME["why"] = None if share < 0.5 else (
             f"this machine is too slow for real-time checks: one simulated sample takes {per_sample * 1e3:.2f} ms, "
             f"so six sensors at 60 Hz need {share:.0%} of a core for the simulator alone")
     return _REALTIME["why"]
+
+
+# What the simulator and a live engine may take of one core together, pushing at 60 Hz. They share the
+# interpreter's lock with the session's reader threads. Measured on a 2-core VM (2026-12-22), the shipped
+# engine's live session dropped 21-122 of 598 poses in some runs at a simulator share of 0.44-0.49 plus
+# the engine's 0.12-0.2 (sensor anchoring on or off), while the tiny engine (about 0.03) kept up.
+REALTIME_BUDGET = 0.45
+
+
+def realtime_engine_shortfall(engine):
+    """None if the simulator plus `engine`'s live stream fit REALTIME_BUDGET of a core at 60 Hz, else why
+    not (the engine's share measured here: the median of 60 pushes after 30 to warm up)."""
+    why = realtime_shortfall()
+    if why:
+        return why
+    import time
+
+    import numpy as np
+
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+    t = np.arange(90)[:, None, None] / 60.0
+    ori = axis_angle_to_matrix(0.3 * np.sin(t + np.zeros((6, 3)))).astype(np.float32)
+    acc = np.zeros((90, 6, 3), np.float32)
+    stream, lat = engine.stream(), []
+    for k in range(90):
+        t0 = time.perf_counter()
+        stream.push(ori[k], acc[k])
+        lat.append(time.perf_counter() - t0)
+    engine_share = float(np.median(lat[30:])) * 60
+    total = _REALTIME["share"] + engine_share
+    if total < REALTIME_BUDGET:
+        return None
+    return (f"this machine is too slow for real-time checks with this engine: the simulator needs "
+            f"{_REALTIME['share']:.0%} of a core and the engine's live stream {engine_share:.0%} "
+            f"(a push takes {engine_share / 60 * 1e3:.2f} ms), over the {REALTIME_BUDGET:.0%} they may share")
 
 
 @pytest.fixture(autouse=True)

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from conftest import realtime_engine_shortfall
 from onnx_fixture import tiny_model  # noqa: F401  (session fixture)
 from gaip_mocap.gaip_blender.calibration import Calibration
 from gaip_mocap.gaip_blender.devices.rig import MISSING, specs_for_ports
@@ -115,12 +116,22 @@ def engine(tiny_model):
 
 @pytest.fixture(params=["tiny", "shipped"])
 def any_engine(request):
-    """The tiny test model, and the shipped models/gaip.onnx when it is there."""
+    """The tiny test model, and the shipped models/gaip.onnx when it is there. The shipped pair has a root
+    translation, and so the foot lock, whose state (which foot is held, and where) the live stream carries
+    in from before the take: a foot held when recording starts stays held where it landed, while a re-solve
+    of the take starts with both feet free. The lock is checked stream against take elsewhere
+    (test_foot_lock.py, test_translation_engine.py); here it is off, so live against online compares the
+    pose path itself (blend, smoothing, sensor anchoring)."""
     if request.param == "tiny":
         return Engine(request.getfixturevalue("tiny_model")[0])
     if not DEFAULT_MODEL.is_file():
         pytest.skip("models/gaip.onnx is not there")
-    return Engine(DEFAULT_MODEL)
+    engine = Engine(DEFAULT_MODEL, foot_lock=False)
+    if request.node.get_closest_marker("realtime") is not None:
+        why = realtime_engine_shortfall(engine)
+        if why:
+            pytest.skip(why)
+    return engine
 
 
 @pytest.fixture
