@@ -34,6 +34,7 @@ from .skeleton import IMU_JOINTS, PARENTS
 DEFAULT_STRENGTH = 1.0
 CORRECTION_SIGMA = 3.0  # frames
 RADIUS = op.FUTURE
+ANCHORS = tuple((int(j), s) for s, j in enumerate(IMU_JOINTS) if PARENTS[j] >= 0)  # (joint, sensor), root left out
 
 
 @lru_cache(maxsize=8)
@@ -42,7 +43,6 @@ def _taps(sigma):
     if sigma == 0:
         return np.eye(1, 2 * RADIUS + 1, RADIUS)[0]
     return np.exp(-0.5 * (np.arange(-RADIUS, RADIUS + 1) / sigma) ** 2)
-ANCHORS = tuple((int(j), s) for s, j in enumerate(IMU_JOINTS) if PARENTS[j] >= 0)  # (joint, sensor), root left out
 
 
 def _ancestors(joints):

@@ -35,6 +35,13 @@ def default_sigint():
 _REALTIME = {}
 
 
+# The simulator's share of a core below which the real-time tests run. They share the interpreter's lock
+# with the session's reader threads and the engine: in a clean-clone run on a 2-core VM (2026-12-22) at a
+# measured share of 0.44-0.50 the live-session and device tests dropped 23-267 frames or poses, even with
+# the tiny engine, so the bound keeps a margin below that.
+SIMULATOR_BOUND = 0.35
+
+
 def realtime_shortfall():
     """None if this machine can generate six WitMotion streams at 60 Hz with room to spare, else why not.
 
@@ -51,13 +58,16 @@ def realtime_shortfall():
         ori = axis_angle_to_matrix(0.5 * np.sin(t + np.zeros((6, 3))))
         sim = Simulator(ori, np.zeros((121, 6, 3)), protocol="witmotion", seed=0, calibration_phase=False)
         sim.port_bytes(0, 0.5)
-        n, t0 = 60, time.perf_counter()
-        for k in range(n):
-            sim.port_bytes(k % 6, k / 60.0)
-        per_sample = (time.perf_counter() - t0) / n
+        rounds = []
+        for _ in range(3):   # the median of three rounds: one burst of load does not decide it
+            n, t0 = 60, time.perf_counter()
+            for k in range(n):
+                sim.port_bytes(k % 6, k / 60.0)
+            rounds.append((time.perf_counter() - t0) / n)
+        per_sample = sorted(rounds)[1]
         share = per_sample * 6 * 60  # of one core, for six sensors at 60 Hz
         _REALTIME["share"] = share
-        _REALTIME["why"] = None if share < 0.5 else (
+        _REALTIME["why"] = None if share < SIMULATOR_BOUND else (
             f"this machine is too slow for real-time checks: one simulated sample takes {per_sample * 1e3:.2f} ms, "
             f"so six sensors at 60 Hz need {share:.0%} of a core for the simulator alone")
     return _REALTIME["why"]
