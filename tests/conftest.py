@@ -38,7 +38,8 @@ _REALTIME = {}
 # The simulator's share of a core below which the real-time tests run. They share the interpreter's lock
 # with the session's reader threads and the engine: in a clean-clone run on a 2-core VM (2026-12-22) at a
 # measured share of 0.44-0.50 the live-session and device tests dropped 23-267 frames or poses, even with
-# the tiny engine, so the bound keeps a margin below that.
+# the tiny engine, so the bound keeps a margin below that. That VM's speed also swings within minutes, so
+# every real-time test measures again just before it runs, and the slowest of five rounds counts.
 SIMULATOR_BOUND = 0.35
 
 
@@ -46,30 +47,31 @@ def realtime_shortfall():
     """None if this machine can generate six WitMotion streams at 60 Hz with room to spare, else why not.
 
     The real-time tests compare counts and rates against the wall clock; they only mean something where
-    the simulator itself keeps up. Measured, not assumed: the time one simulator sample takes here."""
-    if "why" not in _REALTIME:
-        import time
+    the simulator itself keeps up. Measured, not assumed: the time one simulator sample takes here, now."""
+    import time
 
-        import numpy as np
+    import numpy as np
 
-        from gaip_mocap.gaip_blender.devices.simulator import Simulator
-        from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
-        t = np.arange(121)[:, None, None] / 60.0
-        ori = axis_angle_to_matrix(0.5 * np.sin(t + np.zeros((6, 3))))
-        sim = Simulator(ori, np.zeros((121, 6, 3)), protocol="witmotion", seed=0, calibration_phase=False)
-        sim.port_bytes(0, 0.5)
-        rounds = []
-        for _ in range(3):   # the median of three rounds: one burst of load does not decide it
-            n, t0 = 60, time.perf_counter()
-            for k in range(n):
-                sim.port_bytes(k % 6, k / 60.0)
-            rounds.append((time.perf_counter() - t0) / n)
-        per_sample = sorted(rounds)[1]
-        share = per_sample * 6 * 60  # of one core, for six sensors at 60 Hz
-        _REALTIME["share"] = share
-        _REALTIME["why"] = None if share < SIMULATOR_BOUND else (
-            f"this machine is too slow for real-time checks: one simulated sample takes {per_sample * 1e3:.2f} ms, "
-            f"so six sensors at 60 Hz need {share:.0%} of a core for the simulator alone")
+    from gaip_mocap.gaip_blender.devices.simulator import Simulator
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+    t = np.arange(121)[:, None, None] / 60.0
+    ori = axis_angle_to_matrix(0.5 * np.sin(t + np.zeros((6, 3))))
+    sim = Simulator(ori, np.zeros((121, 6, 3)), protocol="witmotion", seed=0, calibration_phase=False)
+    sim.port_bytes(0, 0.5)
+    rounds = []
+    for _ in range(5):
+        n, t0 = 30, time.perf_counter()
+        for k in range(n):
+            sim.port_bytes(k % 6, k / 60.0)
+        rounds.append((time.perf_counter() - t0) / n)
+        time.sleep(0.02)
+    per_sample = max(rounds)
+    share = per_sample * 6 * 60  # of one core, for six sensors at 60 Hz
+    _REALTIME["share"] = share
+    _REALTIME["why"] = None if share < SIMULATOR_BOUND else (
+        f"this machine is too slow for real-time checks: one simulated sample takes {per_sample * 1e3:.2f} ms "
+        f"(the slowest of five rounds), so six sensors at 60 Hz need {share:.0%} of a core for the simulator "
+        f"alone (the bound is {SIMULATOR_BOUND:.0%})")
     return _REALTIME["why"]
 
 
