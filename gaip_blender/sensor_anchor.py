@@ -98,17 +98,11 @@ def smooth_over_time(x, sigma=CORRECTION_SIGMA):
     return out / weight[:, None, None]
 
 
-# minus the Levi-Civita symbol: vee of a matrix's skew part = 0.5 * R : _EPS_NEG
-_EPS_NEG = np.zeros((3, 3, 3))
-for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    _EPS_NEG[_i, _j, _k], _EPS_NEG[_i, _k, _j] = -1.0, 1.0
-
-
 def _log(r):
     """Axis-angle (...,3) of rotations (...,3,3). Closed form from the trace and the skew part; turns past
     ~150 degrees, where that loses the axis, go through rotations.matrix_to_axis_angle."""
-    w = 0.5 * np.tensordot(r, _EPS_NEG, axes=([-2, -1], [1, 2]))
-    c = 0.5 * (np.trace(r, axis1=-2, axis2=-1) - 1.0)
+    w = 0.5 * np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
+    c = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
     s = np.sqrt((w * w).sum(-1))
     out = w * (np.arctan2(s, c) / np.maximum(s, 1e-12))[..., None]   # angle / sin(angle) -> 1 as s -> 0
     wide = c < -0.85
@@ -138,6 +132,19 @@ def _exp(aa):
     return out
 
 
+def _turns(pose, ori, sigma):
+    """(the sensor bones' local rotations (...,T,K,3,3) float64, each bone's turn to its sensor (...,T,K,3),
+    smoothed along T)."""
+    chain = pose[..., _CHAIN, :, :].astype(np.float64)      # one contiguous copy of what the products need
+    glob = {0: chain[..., 0, :, :]}
+    for i, j in enumerate(_CHAIN[1:], 1):   # world orientations of the sensor bones' parents and above
+        glob[j] = glob[int(PARENTS[j])] @ chain[..., i, :, :]
+    own_local = pose[..., _JOINTS, :, :].astype(np.float64)
+    own = np.stack([glob[p] for p in _PARENTS_OF], axis=-3) @ own_local
+    measured = np.asarray(ori, np.float64)[..., _SENSORS, :, :]
+    return own_local, smooth_over_time(_log(np.swapaxes(own, -1, -2) @ measured), sigma)
+
+
 def anchor(pose, ori, strength=DEFAULT_STRENGTH, sigma=CORRECTION_SIGMA):
     """pose (...,T,24,3,3) local rotations, ori (...,T,6,3,3) the sensor bones' measured world orientations
     (the engine's input, for the same frames) -> the anchored pose, a new array of pose's dtype; `pose`
@@ -147,14 +154,7 @@ def anchor(pose, ori, strength=DEFAULT_STRENGTH, sigma=CORRECTION_SIGMA):
     if strength == 0.0:
         return pose
     pose = np.asarray(pose)
-    chain = pose[..., _CHAIN, :, :].astype(np.float64)      # one contiguous copy of what the products need
-    glob = {0: chain[..., 0, :, :]}
-    for i, j in enumerate(_CHAIN[1:], 1):   # world orientations of the sensor bones' parents and above
-        glob[j] = glob[int(PARENTS[j])] @ chain[..., i, :, :]
-    own_local = pose[..., _JOINTS, :, :].astype(np.float64)                       # (...,T,K,3,3)
-    own = np.stack([glob[p] for p in _PARENTS_OF], axis=-3) @ own_local
-    measured = np.asarray(ori, np.float64)[..., _SENSORS, :, :]
-    turn = smooth_over_time(_log(np.swapaxes(own, -1, -2) @ measured), sigma)
+    own_local, turn = _turns(pose, ori, sigma)
     out = pose.copy()
     # the bone's world orientation becomes own @ exp(turn): its local one, parent^T own exp(turn), is
     # local @ exp(turn)
@@ -168,10 +168,13 @@ def anchor_windows(pose, ori, strength=DEFAULT_STRENGTH):
     from the turns of rows OUTPUT_INDEX - RADIUS onwards: the same values as anchoring the whole window,
     for under half the work. The earlier rows are left as the graph gave them. Returns a new array (pose
     itself when strength is 0)."""
-    if check_strength(strength) == 0.0:
+    strength = check_strength(strength)
+    if strength == 0.0:
         return pose
     first = op.OUTPUT_INDEX - RADIUS
-    out = np.array(pose, copy=True)
-    out[..., op.OUTPUT_INDEX:, :, :, :] = anchor(out[..., first:, :, :, :], np.asarray(ori)[..., first:, :, :, :],
-                                                 strength)[..., RADIUS:, :, :, :]
+    pose = np.asarray(pose)
+    own_local, turn = _turns(pose[..., first:, :, :, :], np.asarray(ori)[..., first:, :, :, :], CORRECTION_SIGMA)
+    out = pose.copy()
+    read = out[..., op.OUTPUT_INDEX:, :, :, :]       # a view: rows OUTPUT_INDEX.. written in place
+    read[..., _JOINTS, :, :] = own_local[..., RADIUS:, :, :, :] @ _exp(strength * turn[..., RADIUS:, :, :])
     return out
