@@ -70,8 +70,8 @@ def _unit(v):
 
 def _rodrigues(axis, angle):
     """(M,3,3) rotations by angle (M,) about unit axes (M,3): c I + s [k]x + (1 - c) k k^T. The same map as
-    rotations.axis_angle_to_matrix, without its detour through quaternions, which costs several times
-    more on the two rows a live frame has."""
+    rotations.axis_angle_to_matrix, from the unit axis and the angle the IK already has: about half its cost
+    on the two rows a live frame has."""
     c, s = np.cos(angle), np.sin(angle)
     out = (1.0 - c)[:, None, None] * axis[:, :, None] * axis[:, None, :]
     for i in range(3):

@@ -77,7 +77,25 @@ def quat_to_axis_angle(q):
 
 
 def axis_angle_to_matrix(aa):
-    return quat_to_matrix(axis_angle_to_quat(aa))
+    """Rodrigues' formula, I + sin(t)/t K + (1 - cos t)/t^2 K^2, written out element by element (the same
+    matrix as through the quaternion, with fewer array passes)."""
+    aa = np.asarray(aa, dtype=np.float64)
+    t = np.sqrt((aa * aa).sum(-1))
+    small = t < 1e-6
+    safe = np.where(small, 1.0, t)
+    a = np.where(small, 1.0, np.sin(t) / safe)
+    b = np.where(small, 0.5, (1.0 - np.cos(t)) / (safe * safe))
+    x, y, z = aa[..., 0], aa[..., 1], aa[..., 2]
+    bx, by, bz, ax, ay, az = b * x, b * y, b * z, a * x, a * y, a * z
+    bxy, bxz, byz = bx * y, bx * z, by * z
+    out = np.empty(aa.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1.0 - by * y - bz * z
+    out[..., 1, 1] = 1.0 - bx * x - bz * z
+    out[..., 2, 2] = 1.0 - bx * x - by * y
+    out[..., 0, 1], out[..., 1, 0] = bxy - az, bxy + az
+    out[..., 0, 2], out[..., 2, 0] = bxz + ay, bxz - ay
+    out[..., 1, 2], out[..., 2, 1] = byz - ax, byz + ax
+    return out
 
 
 def matrix_to_axis_angle(m):

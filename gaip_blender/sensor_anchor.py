@@ -28,7 +28,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import online_protocol as op
-from .rotations import matrix_to_axis_angle
+from .rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from .skeleton import IMU_JOINTS, PARENTS
 
 DEFAULT_STRENGTH = 1.0
@@ -99,8 +99,9 @@ def smooth_over_time(x, sigma=CORRECTION_SIGMA):
 
 
 def _log(r):
-    """Axis-angle (...,3) of rotations (...,3,3). Closed form from the trace and the skew part; turns past
-    ~150 degrees, where that loses the axis, go through rotations.matrix_to_axis_angle."""
+    """Axis-angle (...,3) of rotations (...,3,3). Closed form from the trace and the skew part, a fraction of
+    rotations.matrix_to_axis_angle's quaternion route on the few rows a live push has; turns past ~150
+    degrees, where the closed form loses the axis, go through that route."""
     w = 0.5 * np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
     c = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
     s = np.sqrt((w * w).sum(-1))
@@ -108,27 +109,6 @@ def _log(r):
     wide = c < -0.85
     if wide.any():
         out[wide] = matrix_to_axis_angle(r[wide])
-    return out
-
-
-def _exp(aa):
-    """Rotations (...,3,3) of axis-angles (...,3): I + sin(t)/t K + (1 - cos t)/t^2 K^2 (Rodrigues), written
-    out element by element (fewer passes over memory than building K and K @ K)."""
-    t = np.sqrt((aa * aa).sum(-1))
-    small = t < 1e-6
-    safe = np.where(small, 1.0, t)
-    a = np.where(small, 1.0, np.sin(t) / safe)
-    b = np.where(small, 0.5, (1.0 - np.cos(t)) / (safe * safe))
-    x, y, z = aa[..., 0], aa[..., 1], aa[..., 2]
-    bx, by, bz, ax, ay, az = b * x, b * y, b * z, a * x, a * y, a * z
-    bxy, bxz, byz = bx * y, bx * z, by * z
-    out = np.empty(aa.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1.0 - by * y - bz * z
-    out[..., 1, 1] = 1.0 - bx * x - bz * z
-    out[..., 2, 2] = 1.0 - bx * x - by * y
-    out[..., 0, 1], out[..., 1, 0] = bxy - az, bxy + az
-    out[..., 0, 2], out[..., 2, 0] = bxz + ay, bxz - ay
-    out[..., 1, 2], out[..., 2, 1] = byz - ax, byz + ax
     return out
 
 
@@ -158,7 +138,7 @@ def anchor(pose, ori, strength=DEFAULT_STRENGTH, sigma=CORRECTION_SIGMA):
     out = pose.copy()
     # the bone's world orientation becomes own @ exp(turn): its local one, parent^T own exp(turn), is
     # local @ exp(turn)
-    out[..., _JOINTS, :, :] = own_local @ _exp(strength * turn)
+    out[..., _JOINTS, :, :] = own_local @ axis_angle_to_matrix(strength * turn)
     return out
 
 
@@ -176,5 +156,5 @@ def anchor_windows(pose, ori, strength=DEFAULT_STRENGTH):
     own_local, turn = _turns(pose[..., first:, :, :, :], np.asarray(ori)[..., first:, :, :, :], CORRECTION_SIGMA)
     out = pose.copy()
     read = out[..., op.OUTPUT_INDEX:, :, :, :]       # a view: rows OUTPUT_INDEX.. written in place
-    read[..., _JOINTS, :, :] = own_local[..., RADIUS:, :, :, :] @ _exp(strength * turn[..., RADIUS:, :, :])
+    read[..., _JOINTS, :, :] = own_local[..., RADIUS:, :, :, :] @ axis_angle_to_matrix(strength * turn[..., RADIUS:, :, :])
     return out

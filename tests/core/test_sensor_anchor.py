@@ -105,14 +105,15 @@ def test_online_windows_anchor_their_read_rows_as_a_whole_window_would():
     assert np.abs(tail[:, :op.OUTPUT_INDEX] - pose[:, :op.OUTPUT_INDEX]).max() == 0.0
 
 
-def test_log_and_exp_agree_with_the_rotations_module_up_to_a_half_turn():
+def test_log_and_exp_agree_with_the_quaternion_route_up_to_a_half_turn():
+    from gaip_mocap.gaip_blender.rotations import axis_angle_to_quat, quat_to_matrix
     rng = np.random.default_rng(9)
     axis = rng.normal(size=(500, 3))
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     aa = axis * rng.uniform(0.0, np.pi - 1e-3, (500, 1))
     aa[:3] = [[0, 0, 0], [1e-10, 0, 0], [0, 0, np.pi - 1e-6]]
-    r = axis_angle_to_matrix(aa)
-    assert np.abs(sa._exp(aa) - r).max() < 1e-9
+    r = quat_to_matrix(axis_angle_to_quat(aa))
+    assert np.abs(axis_angle_to_matrix(aa) - r).max() < 1e-9      # Rodrigues, as the anchoring applies it
     assert np.abs(sa._log(r) - matrix_to_axis_angle(r)).max() < 1e-6
 
 
