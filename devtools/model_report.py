@@ -33,10 +33,9 @@ from pathlib import Path
 
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
+from gaip_mocap.gaip_blender.sensor_anchor import DEFAULT_STRENGTH
 from gaip_mocap.mocap_data.corpus import SPLIT_GROUPS, read_manifest, selected
 from gaip_mocap.mocap_data.metrics import aggregate
-
-from gaip_mocap.gaip_blender.sensor_anchor import DEFAULT_STRENGTH
 
 from .commands.anchor_option import anchor_strength
 from .commands.smooth_option import smoothing_sigma

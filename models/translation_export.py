@@ -31,6 +31,7 @@ import torch
 
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
+from gaip_mocap.gaip_blender.sensor_anchor import check_strength
 
 from .export import OPSET, trained_on
 from .onnx_run import ort_session
@@ -109,7 +110,7 @@ def main(argv=None):
     ap.add_argument("--card-only", action="store_true",
                     help="keep the --out graph as it is (the same network) and rewrite its card: the new fusion, "
                          "fresh metrics, the training record carried over from the card it has (its sha256 must match)")
-    ap.add_argument("--fusion-anchor", type=float, default=None, metavar="STRENGTH",
+    ap.add_argument("--fusion-anchor", type=check_strength, default=None, metavar="STRENGTH",
                     help="the sensor anchoring the fusion was chosen with (translation_fusion --anchor), for the card")
     ap.add_argument("--out", default="models/translation.onnx")
     ap.add_argument("--pose-card", default="models/gaip.json", help="the pose model's card to link from")

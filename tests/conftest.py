@@ -32,9 +32,6 @@ def default_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-_REALTIME = {}
-
-
 # The simulator's share of a core below which the real-time tests run. They share the interpreter's lock
 # with the session's reader threads and the engine: in a clean-clone run on a 2-core VM (2026-12-22) at a
 # measured share of 0.44-0.50 the live-session and device tests dropped 23-267 frames or poses, even with
@@ -43,11 +40,9 @@ _REALTIME = {}
 SIMULATOR_BOUND = 0.35
 
 
-def realtime_shortfall():
-    """None if this machine can generate six WitMotion streams at 60 Hz with room to spare, else why not.
-
-    The real-time tests compare counts and rates against the wall clock; they only mean something where
-    the simulator itself keeps up. Measured, not assumed: the time one simulator sample takes here, now."""
+def simulator_share():
+    """(share of one core that six WitMotion streams at 60 Hz take here, now; the time one sample takes, s):
+    the slowest of five rounds of the simulator's own byte generation."""
     import time
 
     import numpy as np
@@ -66,13 +61,21 @@ def realtime_shortfall():
         rounds.append((time.perf_counter() - t0) / n)
         time.sleep(0.02)
     per_sample = max(rounds)
-    share = per_sample * 6 * 60  # of one core, for six sensors at 60 Hz
-    _REALTIME["share"] = share
-    _REALTIME["why"] = None if share < SIMULATOR_BOUND else (
-        f"this machine is too slow for real-time checks: one simulated sample takes {per_sample * 1e3:.2f} ms "
-        f"(the slowest of five rounds), so six sensors at 60 Hz need {share:.0%} of a core for the simulator "
-        f"alone (the bound is {SIMULATOR_BOUND:.0%})")
-    return _REALTIME["why"]
+    return per_sample * 6 * 60, per_sample
+
+
+def realtime_shortfall(share=None):
+    """None if this machine can generate six WitMotion streams at 60 Hz with room to spare, else why not.
+
+    The real-time tests compare counts and rates against the wall clock; they only mean something where
+    the simulator itself keeps up. Measured, not assumed: the time one simulator sample takes here, now
+    (simulator_share(), unless `share` brings that measurement)."""
+    share, per_sample = share or simulator_share()
+    if share < SIMULATOR_BOUND:
+        return None
+    return (f"this machine is too slow for real-time checks: one simulated sample takes {per_sample * 1e3:.2f} ms "
+            f"(the slowest of five rounds), so six sensors at 60 Hz need {share:.0%} of a core for the simulator "
+            f"alone (the bound is {SIMULATOR_BOUND:.0%})")
 
 
 # What the simulator and a live engine may take of one core together, pushing at 60 Hz. They share the
@@ -85,7 +88,8 @@ REALTIME_BUDGET = 0.45
 def realtime_engine_shortfall(engine):
     """None if the simulator plus `engine`'s live stream fit REALTIME_BUDGET of a core at 60 Hz, else why
     not (the engine's share measured here: the median of 60 pushes after 30 to warm up)."""
-    why = realtime_shortfall()
+    measured = simulator_share()
+    why = realtime_shortfall(measured)
     if why:
         return why
     import time
@@ -102,11 +106,10 @@ def realtime_engine_shortfall(engine):
         stream.push(ori[k], acc[k])
         lat.append(time.perf_counter() - t0)
     engine_share = float(np.median(lat[30:])) * 60
-    total = _REALTIME["share"] + engine_share
-    if total < REALTIME_BUDGET:
+    if measured[0] + engine_share < REALTIME_BUDGET:
         return None
     return (f"this machine is too slow for real-time checks with this engine: the simulator needs "
-            f"{_REALTIME['share']:.0%} of a core and the engine's live stream {engine_share:.0%} "
+            f"{measured[0]:.0%} of a core and the engine's live stream {engine_share:.0%} "
             f"(a push takes {engine_share / 60 * 1e3:.2f} ms), over the {REALTIME_BUDGET:.0%} they may share")
 
 
