@@ -31,6 +31,9 @@ window), and gaip_blender.root_motion fuses its contacts and velocity into `Solu
 `trans` is None and `translation_note` says why. With a root translation the foot lock (gaip_blender.foot_lock,
 `foot_lock`, on by default) then keeps each foot the contact head puts on the ground where it landed, by
 IK of hip and knee; it decides from the present and the past only, so a take and the live stream lock alike.
+Offline, before the lock, when the translation card sets `fusion.zupt_strength`, gaip_blender.stride_scale
+scales the root's horizontal travel to the strides the shank sensors measure (online it is left out: see
+that module).
 """
 from dataclasses import dataclass
 
@@ -39,6 +42,7 @@ import numpy as np
 from . import foot_lock as fl
 from . import online_protocol as op
 from . import sensor_anchor
+from . import stride_scale
 from .online_blend import StreamBlend, TakeBlend
 from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_take
 from . import root_motion
@@ -145,6 +149,10 @@ class Engine:
                 keyed = _keyed_joints(pose, graph_joints)
                 trans = root_motion.planted(trans, contact, keyed, graph_joints, tm.low, tm.high, tm.foot_weight,
                                             floor)
+            if tm.zupt_strength and mode == "offline":
+                if keyed is None:
+                    keyed = _keyed_joints(pose, graph_joints)
+                trans = stride_scale.take_translation(trans, keyed, contact, ori, acc, self.fps, tm.zupt_strength)
             locked = fl.lock_take(pose, trans, contact) if self.foot_lock else pose
             if locked is not pose:
                 pose, keyed = locked, None

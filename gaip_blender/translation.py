@@ -4,7 +4,8 @@ pose graph, and where a pose model's card says which one belongs to it.
 A pose card names its translation graph with `"translation": {"onnx_file": "translation.onnx"}` (a
 path relative to the card's folder). A card without that key has no translation: takes bake in place
 (`find_translation` returns None and a note saying so). The translation card's own `fusion` block holds
-the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, and `stride_gain`, 1 when absent).
+the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, `stride_gain`, 1 when absent, and
+`zupt_strength`, gaip_blender.stride_scale's strength, 0 (off) when absent).
 
 Graph I/O (docs/dev-interfaces.md, "Translation graph"): inputs ori (B,T,6,3,3), acc (B,T,6,3) as the
 pose graph takes them and joints (B,T,24,3), the pose graph's `joints` output for the same frames;
@@ -18,6 +19,7 @@ import numpy as np
 from .errors import ModelError
 from .model_card import default_card_path, verify_model
 from .root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
+from .stride_scale import check_strength as check_zupt_strength
 
 CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32", (None, None, 6, 3)),
                    "joints": ("float32", (None, None, 24, 3))}
@@ -45,6 +47,10 @@ class TranslationModel:
         if not 0.5 <= self.stride_gain <= 2.0:
             raise ModelError(f"translation card of {self.path}: fusion.stride_gain must be within 0.5 .. 2, "
                              f"got {self.stride_gain}")
+        try:
+            self.zupt_strength = check_zupt_strength(fusion.get("zupt_strength", 0.0))
+        except ValueError as err:
+            raise ModelError(f"translation card of {self.path}: fusion.zupt_strength: {err}") from None
         self.fps = float(self.card.get("fps", 60))
 
     def run(self, ori, acc, joints):

@@ -2,7 +2,7 @@
 
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
            [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
-           [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH]
+           [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH] [--zupt-strength Z]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
 translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
@@ -17,7 +17,8 @@ with metrics.trained_on per split, and the cross-lab actors it did not train on 
 fusion and fresh metrics, the training record carried over. --foot-weight and --stride-gain go into the
 card's fusion block (choose them with python -m
 models.translation_fusion; the metrics are then scored with them, as a bake runs: output smoothing and the
-foot lock at the engine's defaults).
+foot lock at the engine's defaults). --zupt-strength goes into it as zupt_strength (gaip_blender.stride_scale;
+left out when 0, which is also what a card without it means).
 """
 import argparse
 import json
@@ -32,6 +33,7 @@ import torch
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
+from gaip_mocap.gaip_blender.stride_scale import check_strength as stride_strength
 
 from .export import OPSET, trained_on
 from .onnx_run import ort_session
@@ -123,7 +125,10 @@ def main(argv=None):
                     help="share of the planted foot's velocity at full contact (default 1: TransPose's fusion)")
     ap.add_argument("--stride-gain", type=float, default=DEFAULT_STRIDE_GAIN,
                     help="scale of the planted foot's velocity (default 1)")
-    ap.add_argument("--chosen-by", default=None, help="how foot_weight and stride_gain were chosen (for the card)")
+    ap.add_argument("--zupt-strength", type=stride_strength, default=0.0, metavar="Z",
+                    help="stride scaling strength 0..1 (gaip_blender.stride_scale; default 0: off)")
+    ap.add_argument("--chosen-by", default=None,
+                    help="how foot_weight, stride_gain and zupt_strength were chosen (for the card)")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     if args.card_only:
@@ -172,6 +177,8 @@ def fusion_block(args):
                  if args.foot_weight != DEFAULT_FOOT_WEIGHT else "TransPose's plain fusion")}
     if args.fusion_anchor is not None:
         block["chosen_with_anchor"] = args.fusion_anchor
+    if args.zupt_strength:
+        block["zupt_strength"] = args.zupt_strength
     return block
 
 

@@ -1,9 +1,11 @@
-"""Choose the fusion's foot_weight and stride_gain (gaip_blender.root_motion) for a translation checkpoint.
+"""Choose the fusion's foot_weight, stride_gain (gaip_blender.root_motion) and zupt_strength
+(gaip_blender.stride_scale) for a translation checkpoint.
 
     python -m models.translation_fusion (--checkpoint runs/translation/best.pt | --onnx models/translation.onnx)
            [--cache cache/corpus]
            [--weights 1,0.95,0.9,0.85,0.8] [--max-skate 1.0] [--report-holdout]
            [--foot-lock] [--max-angle-cost DEG] [--gains 1,1.04,1.08] [--anchor STRENGTH]
+           [--zupt 0,0.5,1]
 
 On the walking and running clips of the training split (never the held-out, validation or cross-lab
 ones, which the figures are reported on), for each foot_weight: drift and foot skating of the fused
@@ -19,7 +21,9 @@ also needs that cost at or under --max-angle-cost. --gains adds stride_gain to t
 every gain; the choice is then a pair, passed to models.translation_export as --foot-weight and
 --stride-gain). --anchor fuses the root from the sensor-anchored pose's feet and locks that pose, as the
 engine does when it anchors (gaip_blender.sensor_anchor); the translation graph still gets the graph's
-own joints.
+own joints. --zupt adds the stride scaling's strength to the grid (gaip_blender.stride_scale, offline, after
+the fusion and before the lock, as the engine runs it); the choice is then a triple, passed to
+models.translation_export as --foot-weight, --stride-gain and --zupt-strength.
 """
 import argparse
 import sys
@@ -27,7 +31,7 @@ import sys
 import numpy as np
 import torch
 
-from gaip_mocap.gaip_blender import root_motion
+from gaip_mocap.gaip_blender import root_motion, stride_scale
 from gaip_mocap.gaip_blender.fk import root_relative_joints
 from gaip_mocap.gaip_blender.foot_lock import lock_take
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
@@ -50,9 +54,9 @@ def onnx_predictor(model):
     return run
 
 
-def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,)):
+def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,)):
     """{weight: aggregate metrics} of the fused trajectories of prepared clips ({(weight, gain): ...} when
-    more than one gain); with lock (clips prepared with keep_pose) the feet are the foot lock's and
+    more than one gain, {(weight, gain, zupt_strength): ...} when more than one zupt strength); with lock (clips prepared with keep_pose) the feet are the foot lock's and
     "angle_cost_deg" joins the metrics. net: a TranslationNet, or a callable clip -> (contact, velocity)
     (onnx_predictor)."""
     run = net if callable(net) and not isinstance(net, torch.nn.Module) else (lambda c: predict(net, c))
@@ -60,11 +64,12 @@ def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,)):
     # the unlocked pose's angle error does not depend on the fusion: once per clip
     unlocked = [float(global_angle_errors(c["pose"], c["true_pose"]).mean()) if lock else None for c in clips]
     out = {}
-    for w, g in [(w, g) for w in weights for g in gains]:
+    for w, g, z in [(w, g, z) for w in weights for g in gains for z in zupts]:
         rows = []
         for (c, contact, v), base in zip(preds, unlocked):
             fused = c.get("fuse_joints", c["joints"])   # the anchored pose's, when the clips were anchored
             trans = root_motion.take_translation(contact, v, fused, fps, foot_weight=w, stride_gain=g)
+            trans = stride_scale.take_translation(trans, fused, contact, c["ori"], c["acc"], fps, z)
             if not lock:
                 rows.append(TM.sequence_metrics(trans, fused, c["true_joints"], fps))
                 continue
@@ -72,7 +77,8 @@ def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,)):
             row = TM.sequence_metrics(trans, root_relative_joints(locked), c["true_joints"], fps)
             row["angle_cost_deg"] = float(global_angle_errors(locked, c["true_pose"]).mean()) - base
             rows.append(row)
-        out[w if len(gains) == 1 else (w, g)] = TM.aggregate(rows, TM.KEYS + (("angle_cost_deg",) if lock else ()))
+        key = (w, g, z) if len(zupts) > 1 else w if len(gains) == 1 else (w, g)
+        out[key] = TM.aggregate(rows, TM.KEYS + (("angle_cost_deg",) if lock else ()))
     return out
 
 
@@ -81,12 +87,15 @@ def choose(results, max_skate, max_angle_cost=None):
           and (max_angle_cost is None or a["angle_cost_deg"]["mean"] <= max_angle_cost)]
     if ok:
         return min(ok, key=lambda w: results[w]["drift_pct"]["mean"])
-    return (1.0, 1.0) if isinstance(next(iter(results)), tuple) else 1.0   # TransPose's plain fusion
+    first = next(iter(results))   # none passes: TransPose's plain fusion
+    return (1.0, 1.0, 0.0)[:len(first)] if isinstance(first, tuple) else 1.0
 
 
 def _line(w, a):
     keys = [k for k in TM.KEYS + ("angle_cost_deg",) if a.get(k)]
     name = f"foot_weight {w[0]:.2f} stride_gain {w[1]:.2f}" if isinstance(w, tuple) else f"foot_weight {w:.2f}"
+    if isinstance(w, tuple) and len(w) > 2:
+        name += f" zupt_strength {w[2]:.2f}"
     return name + ": " + ", ".join(f"{k} {a[k]['mean']:.2f}" for k in keys)
 
 
@@ -109,6 +118,8 @@ def main(argv=None):
     ap.add_argument("--anchor", type=check_strength, default=0.0, metavar="STRENGTH",
                     help="fuse from (and lock) the sensor-anchored pose, as the engine does at that strength "
                          "(gaip_blender.sensor_anchor; default 0: the graph's own joints, as for 1.3.0)")
+    ap.add_argument("--zupt", default="0",
+                    help="stride scaling strengths to try with every pair (gaip_blender.stride_scale; default 0)")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     if args.checkpoint:
@@ -122,11 +133,14 @@ def main(argv=None):
              if not is_holdout(c) and activity_of(c.get("file", "")) in LOCOMOTION]
     weights = [float(w) for w in args.weights.split(",")]
     gains = [float(g) for g in args.gains.split(",")]
-    results = grid(net, clips, weights, lock=lock, gains=gains)
+    zupts = [stride_scale.check_strength(z) for z in args.zupt.split(",")]
+    results = grid(net, clips, weights, lock=lock, gains=gains, zupts=zupts)
     for w, a in results.items():
         print(_line(w, a))
     best = choose(results, args.max_skate, args.max_angle_cost if lock else None)
     chosen = f"foot_weight {best[0]:g}, stride_gain {best[1]:g}" if isinstance(best, tuple) else f"foot_weight {best:g}"
+    if isinstance(best, tuple) and len(best) > 2:
+        chosen += f", zupt_strength {best[2]:g}"
     print(f"{len(clips)} training walking/running clips; chosen {chosen} (lowest drift with foot "
           f"skating <= {args.max_skate:g} cm/s" + (f" after the foot lock, angle cost <= {args.max_angle_cost:g} deg"
                                                    if lock else "") + ")")
@@ -134,7 +148,7 @@ def main(argv=None):
         held = [prepare(c, engine, lock, args.anchor) for c in read_cache(args.cache, "train")
                 if is_holdout(c) and not c.get("mirrored") and activity_of(c.get("file", "")) in LOCOMOTION]
         print(f"held-out walking/running ({len(held)} clips; not part of the choice):")
-        for w, a in grid(net, held, weights, lock=lock, gains=gains).items():
+        for w, a in grid(net, held, weights, lock=lock, gains=gains, zupts=zupts).items():
             print("  " + _line(w, a))
     return 0
 

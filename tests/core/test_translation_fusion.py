@@ -49,6 +49,20 @@ def test_a_grid_of_gains_is_keyed_by_pairs_and_the_gain_stretches_the_stride(tin
     assert TF.choose({(1.0, 1.0): res[(1.0, 1.0)]}, -1e9) == (1.0, 1.0)
 
 
+def test_a_grid_of_zupt_strengths_is_keyed_by_triples_and_runs_the_stride_scaling(tiny_model, monkeypatch):  # noqa: F811
+    from gaip_mocap.gaip_blender import stride_scale
+    engine = Engine(tiny_model[0], translation=False)
+    clips = [prepare(c, engine) for c in synthetic_clips(1, 180, 4)]
+    calls = []
+    real = stride_scale.take_translation
+    monkeypatch.setattr(TF, "predict", lambda net, c: (np.ones((len(c["joints"]), 2), np.float32),
+                                                       np.zeros((len(c["joints"]), 3))))
+    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: calls.append(a[-1]) or real(*a))
+    res = TF.grid(None, clips, [1.0], zupts=[0.0, 0.5])
+    assert set(res) == {(1.0, 1.0, 0.0), (1.0, 1.0, 0.5)} and calls == [0.0, 0.5]
+    assert TF.choose({(1.0, 1.0, 0.5): res[(1.0, 1.0, 0.5)]}, -1e9) == (1.0, 1.0, 0.0)   # none passes: plain
+
+
 def test_anchored_clips_fuse_from_the_anchored_feet_and_feed_the_graph_its_own_joints(tiny_pair):  # noqa: F811
     from gaip_mocap.gaip_blender import sensor_anchor
     from gaip_mocap.gaip_blender.fk import root_relative_joints

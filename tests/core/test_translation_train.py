@@ -75,11 +75,13 @@ def test_a_killed_run_resumes_to_the_same_weights_and_exports(tiny_model, tmp_pa
     # --card-only: the same bytes, a new fusion, the training record carried over
     before = out.read_bytes()
     assert export_main(["--card-only", "--out", str(out), "--version", "9.9.9", "--foot-weight", "0.9",
-                        "--stride-gain", "1.02", "--fusion-anchor", "1", "--no-metrics", "--no-link"]) == 0
+                        "--stride-gain", "1.02", "--fusion-anchor", "1", "--zupt-strength", "0.5",
+                        "--no-metrics", "--no-link"]) == 0
     again = TranslationModel(out)
     assert out.read_bytes() == before and again.card["sha256"] == card["sha256"]
     assert again.card["version"] == "9.9.9" and again.card["training"] == card["training"]
     assert (again.foot_weight, again.stride_gain) == (0.9, 1.02) and again.card["fusion"]["chosen_with_anchor"] == 1
+    assert again.zupt_strength == 0.5 and model.zupt_strength == 0.0   # left out of a card: off
     assert again.card["export"]["card_rewritten_from"] == card["version"]
     assert again.card["export"]["command"].startswith("python -m models.translation_export --card-only")
     out.write_bytes(before[:-8] + b"tampered")          # a graph that is not the card's: refused

@@ -1,0 +1,169 @@
+"""Stride scaling: the root travels as far per gait cycle as the shank sensors say the feet did (numpy).
+
+The fused root (gaip_blender.root_motion) moves as far as the pose's planted foot carries it. Where the
+pose under-swings long strides (the unsensed thighs), the root falls short of the true path, and on
+unseen walkers that shortfall is most of the drift. The lower-leg sensors measure the stride
+themselves: between two mid-stances of one foot the ankle is almost still at both ends, so integrating
+the sensor's free acceleration over the gait cycle, with the velocity known at both ends (a zero-velocity
+update, ZUPT), gives how far the sensor moved; add the turn of the shank about the ankle and that is how
+far the ankle moved. Its horizontal length over the horizontal travel of the same ankle as the take
+has it (the fused root plus the pose's ankle, in the world) is the cycle's ratio. The root's horizontal velocity is then scaled by 1 + strength * (ratio - 1), with the
+median ratio of the nearby cycles of both feet. Heights and headings stay the fusion's.
+
+Details (docs/references.md#stride-scaling):
+- a stance is where the contact head says the foot is down, with hysteresis (on above STANCE_ON, off
+  below STANCE_OFF); stances at most STANCE_GAP frames apart are one, and one shorter than MIN_STANCE
+  frames is ignored. The mid-stance frame (the middle of the stance) is a ZUPT point.
+- at a ZUPT point the ankle is taken as still, so the sensor's velocity is the shank's turn about the
+  ankle: v_site = -d/dt(r), r = R_shank (1 - SITE_FRACTION) * shin, the vector from the sensor site to the
+  ankle. The velocity integrated from the first ZUPT point misses the second one's by e; e is taken out
+  linearly over the cycle (what takes a constant acceleration bias out exactly).
+- a cycle counts when it lasts MIN_CYCLE_S to MAX_CYCLE_S and the root moves at least MIN_TRAVEL_M in it;
+  its ratio is clipped to RATIO_RANGE.
+- the ratio at a frame is the median over the cycles whose middle is within HORIZON_S of it; with no
+  cycle near, 1 (the fusion's own travel).
+- offline only: a cycle is known half a stance after it ends, so online the scale could only come from
+  the strides before; measured that way (a causal tracker, frames scaled by the cycles already known) it
+  did not help on the data the setting was chosen on (docs/results.md, "Stride scaling"), so a live stream
+  and a take solved online keep the fusion's travel, and the re-solve after a take gets the scaling.
+
+The root's start, its heights and the foot lock's work are untouched; a strength of 0 returns the trans
+it was given. Where the lever arm comes from: the sensor sits on the upper shin, SITE_FRACTION of the
+shin below the knee (the position mocap_data's IMU synthesis uses); a real strap sits somewhere near
+there, and the lever only enters through the shank's turn at the two ZUPT points.
+"""
+import numpy as np
+
+from .skeleton import REST_OFFSETS
+
+LEGS = ((2, 7), (3, 8))  # (sensor index, ankle joint) of the left and right lower leg; contact columns 0, 1
+SITE_FRACTION = 0.15
+STANCE_ON, STANCE_OFF = 0.6, 0.4
+STANCE_GAP = 6  # frames
+MIN_STANCE = 4  # frames
+MIN_CYCLE_S, MAX_CYCLE_S = 0.5, 2.0
+MIN_TRAVEL_M = 0.15
+RATIO_RANGE = (0.6, 1.8)
+HORIZON_S = 0.6
+SHINS = np.array([(1.0 - SITE_FRACTION) * np.asarray(REST_OFFSETS[j], np.float64) for _, j in LEGS])
+
+
+def check_strength(strength):
+    """A strength in [0, 1] as a float, else ValueError."""
+    try:
+        value = float(strength)
+    except (TypeError, ValueError):
+        raise ValueError(f"stride scaling strength must be a number in 0..1, got {strength!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"stride scaling strength must be in 0..1, got {value:g}")
+    return value
+
+
+def mid_stances(prob):
+    """Mid-stance frames of one foot, from its contact probabilities (T,)."""
+    prob = np.asarray(prob, np.float64)
+    mids, run, down, up_for = [], None, False, 0
+
+    def close(run):
+        if run is not None and run[1] - run[0] >= MIN_STANCE:
+            mids.append((run[0] + run[1] - 1) // 2)
+
+    for t, p in enumerate(prob):
+        down = p > (STANCE_OFF if down else STANCE_ON)
+        if not down:
+            up_for += 1
+            continue
+        if run is not None and up_for <= STANCE_GAP:
+            run[1] = t + 1
+        else:
+            close(run)
+            run = [t, t + 1]
+        up_for = 0
+    close(run)
+    return mids
+
+
+def _cycle_ratio(lever, lever_rate, acc, ankle_world, fps):
+    """Ratio of the ankle's horizontal travel by the sensor (ZUPT) to its travel in the take over one
+    cycle, whose first and last rows are ZUPT points; None when the take's ankle barely moves. lever (n,3)
+    sensor site to ankle, lever_rate (2,3) its time derivative at both ends, acc (n,3) the sensor's free
+    acceleration, ankle_world (2,3) the take's ankle at both ends (root + root-relative joint)."""
+    travel = (ankle_world[1] - ankle_world[0])[[0, 2]]
+    root = float(np.hypot(*travel))
+    if root < MIN_TRAVEL_M:
+        return None
+    v = np.empty_like(acc)
+    v[0] = -lever_rate[0]
+    v[1:] = -lever_rate[0] + np.cumsum(0.5 * (acc[1:] + acc[:-1]), axis=0) / fps
+    miss = v[-1] + lever_rate[1]
+    v -= miss[None] * (np.arange(len(v)) / (len(v) - 1))[:, None]
+    ankle = (np.sum(0.5 * (v[1:] + v[:-1]), axis=0) / fps + lever[-1] - lever[0])[[0, 2]]
+    return float(np.clip(np.hypot(*ankle) / root, *RATIO_RANGE))
+
+
+def _cycle_ok(t0, t1, fps):
+    return MIN_CYCLE_S * fps <= t1 - t0 <= MAX_CYCLE_S * fps
+
+
+def levers(shank_ori):
+    """(T,2,3) vectors from each lower-leg sensor site to its ankle; shank_ori (T,2,3,3)."""
+    return np.einsum("tlij,lj->tli", np.asarray(shank_ori, np.float64), SHINS)
+
+
+def _rate(lever, t, fps):
+    """Central difference of lever (T,3) at frame t, one-sided at either end."""
+    lo, hi = max(t - 1, 0), min(t + 1, len(lever) - 1)
+    return (lever[hi] - lever[lo]) * fps / max(hi - lo, 1)
+
+
+def take_cycles(trans, joints, contact, ori, acc, fps):
+    """(N,2) rows (middle frame, ratio) of every counting cycle of both feet, in a whole take.
+    trans (T,3) the fused root, joints (T,24,3) the pose's root-relative joints, contact (T,2),
+    ori (T,6,3,3), acc (T,6,3)."""
+    trans = np.asarray(trans, np.float64)
+    joints = np.asarray(joints, np.float64)
+    lev = levers(np.asarray(ori)[:, [s for s, _ in LEGS]])
+    acc = np.asarray(acc, np.float64)
+    rows = []
+    for f, (sensor, ankle) in enumerate(LEGS):
+        world = trans + joints[:, ankle]
+        mids = mid_stances(np.asarray(contact)[:, f])
+        for t0, t1 in zip(mids[:-1], mids[1:]):
+            if not _cycle_ok(t0, t1, fps):
+                continue
+            rate = np.stack([_rate(lev[:, f], t0, fps), _rate(lev[:, f], t1, fps)])
+            ratio = _cycle_ratio(lev[t0:t1 + 1, f], rate, acc[t0:t1 + 1, sensor], world[[t0, t1]], fps)
+            if ratio is not None:
+                rows.append((0.5 * (t0 + t1), ratio))
+    return np.array(rows, np.float64).reshape(-1, 2)
+
+
+def _scaled(trans, factor):
+    """trans with each frame's horizontal step multiplied by factor (T,) (the step into frame t by
+    factor[t]); the first frame and every height unchanged."""
+    trans = np.asarray(trans, np.float64)
+    out = trans.copy()
+    if len(trans) > 1:
+        step = np.diff(trans[:, [0, 2]], axis=0) * factor[1:, None]
+        out[1:, [0, 2]] = trans[0, [0, 2]] + np.cumsum(step, axis=0)
+    return out
+
+
+def take_translation(trans, joints, contact, ori, acc, fps, strength):
+    """Offline: trans (T,3) with its horizontal travel scaled per frame by the cycles around it; joints
+    (T,24,3) the root-relative joints of the pose that is keyed with it."""
+    strength = check_strength(strength)
+    if not strength or len(trans) < 2:
+        return np.asarray(trans, np.float64)
+    cycles = take_cycles(trans, joints, contact, ori, acc, fps)
+    if not len(cycles):
+        return np.asarray(trans, np.float64)
+    frames = np.arange(len(trans))
+    order = np.argsort(cycles[:, 0])
+    mids, ratios = cycles[order, 0], cycles[order, 1]
+    lo = np.searchsorted(mids, frames - HORIZON_S * fps, side="left")
+    hi = np.searchsorted(mids, frames + HORIZON_S * fps, side="right")
+    spans, where = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
+    medians = np.array([np.median(ratios[a:b]) if b > a else 1.0 for a, b in spans])
+    ratio = medians[where.reshape(-1)]
+    return _scaled(trans, 1.0 + strength * (ratio - 1.0))

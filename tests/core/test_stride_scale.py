@@ -1,0 +1,152 @@
+"""gaip_blender.stride_scale: the shank sensors' zero-velocity update measures the stride of a synthetic
+walk whose geometry is known, so a root that under-travels is stretched to the true path; heights, the
+start and a take without gait cycles stay as they were; the engine applies it offline only."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaip_mocap.gaip_blender import stride_scale as ss
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
+
+FPS = 60.0
+PERIOD = 75        # frames per gait cycle of one foot
+SWING = 30         # frames of it in the air
+STRIDE = 1.4       # metres an ankle moves per cycle
+
+
+def _ankle_z(t, phase):
+    """Ankle position along +z: still in stance, a cosine step of STRIDE in swing."""
+    k, s = np.divmod(t + phase, PERIOD)
+    step = np.clip((s - (PERIOD - SWING)) / SWING, 0.0, 1.0)
+    return STRIDE * (k + 0.5 * (1.0 - np.cos(np.pi * step)))
+
+
+def synthetic_walk(frames=480, bias=0.0, under=0.8, acc_n=1):
+    """(trans, joints, contact, ori, acc, true root travel per frame): shanks pitching about their ankles,
+    the sensor sites on the shanks, their free acceleration by second differences over acc_n frames; the
+    take under-swings: its root and its ankles (root + root-relative joint) cover `under` of the true path,
+    with each planted foot still."""
+    t = np.arange(frames, dtype=np.float64)
+    speed = STRIDE / PERIOD * FPS
+    root = np.zeros((frames, 3))
+    root[:, 2] = speed * t / FPS
+    ori = np.tile(np.eye(3), (frames, 6, 1, 1))
+    acc = np.zeros((frames, 6, 3))
+    contact = np.zeros((frames, 2))
+    joints = np.zeros((frames, 24, 3))
+    for f, (sensor, ankle_joint) in enumerate(ss.LEGS):
+        phase = 0 if f == 0 else PERIOD // 2
+        ankle = np.zeros((frames, 3))
+        ankle[:, 2] = _ankle_z(t, phase)
+        pitch = 0.5 * np.sin(2 * np.pi * (t + phase) / PERIOD)
+        rot = axis_angle_to_matrix(np.stack([pitch, 0 * pitch, 0 * pitch], axis=1))
+        ori[:, sensor] = rot
+        site = ankle - rot @ ss.SHINS[f]
+        n = acc_n
+        a = np.zeros_like(site)
+        a[n:-n] = (site[:-2 * n] + site[2 * n:] - 2 * site[n:-n]) * FPS ** 2 / n ** 2
+        a[:n], a[-n:] = a[n], a[-n - 1]
+        acc[:, sensor] = a + bias
+        contact[:, f] = ((t + phase) % PERIOD < PERIOD - SWING).astype(float)
+        joints[:, ankle_joint] = under * (ankle - root)
+    trans = under * root
+    trans[:, 1] = 0.02 * np.sin(t / 7.0)                      # some height that must survive
+    return trans, joints, contact, ori, acc, root[:, 2]
+
+
+@pytest.mark.parametrize("bias", [0.0, 0.3])
+def test_the_cycles_measure_the_true_stride_against_the_roots_travel(bias):
+    """A constant acceleration bias (0.3 m/s^2) leaves the ratio alone: the update at both ends takes it out."""
+    trans, joints, contact, ori, acc, _ = synthetic_walk(bias=bias)
+    cycles = ss.take_cycles(trans, joints, contact, ori, acc, FPS)
+    assert len(cycles) >= 8                                     # both feet, every cycle but the open ends
+    np.testing.assert_allclose(cycles[:, 1], 1 / 0.8, rtol=0.02)
+
+
+@pytest.mark.parametrize("strength", [1.0, 0.5])
+def test_the_root_is_stretched_to_the_path_the_feet_walked(strength):
+    trans, joints, contact, ori, acc, true_z = synthetic_walk()
+    out = ss.take_translation(trans, joints, contact, ori, acc, FPS, strength)
+    want = 0.8 * (1 + strength * (1 / 0.8 - 1))                 # the share of the true speed
+    mid = slice(PERIOD, len(trans) - PERIOD)                     # where cycles lie on both sides
+    speed = np.diff(out[mid, 2]) * FPS
+    np.testing.assert_allclose(speed, want * np.diff(true_z[mid]).mean() * FPS, rtol=0.03)
+    assert np.array_equal(out[:, 1], trans[:, 1]) and np.array_equal(out[0], trans[0])
+    assert np.abs(out[:, 0]).max() == 0                          # no sideways travel made up
+
+
+def test_without_gait_cycles_or_at_strength_zero_the_root_is_unchanged():
+    trans, joints, contact, ori, acc, _ = synthetic_walk()
+    assert np.array_equal(ss.take_translation(trans, joints, contact, ori, acc, FPS, 0.0), trans)
+    standing = np.ones_like(contact)                            # one endless stance: no cycle
+    assert np.array_equal(ss.take_translation(trans, joints, standing, ori, acc, FPS, 1.0), trans)
+    still = np.zeros_like(trans)                                # the take's ankles do not travel: no ratio
+    assert len(ss.take_cycles(still, np.zeros_like(joints), contact, ori, acc, FPS)) == 0
+
+
+def test_mid_stances_merge_short_gaps_and_drop_short_stances():
+    p = np.zeros(100)
+    p[10:30] = 0.9
+    p[33:40] = 0.9                                              # a 3-frame flicker up: one stance 10..39
+    p[60:62] = 0.9                                              # too short to count
+    p[80:90] = 0.9
+    p[90:95] = 0.5                                              # hysteresis: still down above 0.4
+    assert ss.mid_stances(p) == [24, 87]
+
+
+@pytest.mark.parametrize("bad", [-0.1, 1.5, "x", None])
+def test_bad_strengths_are_refused(bad):
+    with pytest.raises(ValueError, match="stride scaling strength"):
+        ss.check_strength(bad)
+
+
+WALK = Path(__file__).resolve().parents[1] / "fixtures" / "takes" / "cmu07_05_walk.gtake"
+SHIPPED = Path(__file__).resolve().parents[2] / "models" / "gaip.onnx"
+
+
+def _walk():
+    from gaip_mocap.gaip_blender.importers import load_imu_file
+    rec = load_imu_file(WALK)
+    return rec.require_calibrated().astype(np.float32), rec.acc.astype(np.float32)
+
+
+def test_the_engine_scales_the_offline_root_before_the_lock_and_leaves_online_alone():
+    """On the walking fixture with the shipped pair: a card strength makes the offline root the fusion's
+    root through take_translation (with the keyed pose's joints), the foot lock then plants that root;
+    online solves do not change."""
+    from gaip_mocap.gaip_blender import foot_lock
+    from gaip_mocap.gaip_blender.engine import Engine
+    from gaip_mocap.gaip_blender.fk import root_relative_joints
+    ori, acc = _walk()
+    plain, scaled = Engine(SHIPPED, foot_lock=False), Engine(SHIPPED)
+    plain.translation.zupt_strength = 0.0
+    scaled.translation.zupt_strength = 1.0
+    base = plain.solve(ori, acc)
+    sol = scaled.solve(ori, acc)
+    want = ss.take_translation(base.trans, root_relative_joints(base.pose), base.contact, ori, acc, plain.fps, 1.0)
+    assert np.abs(want - base.trans).max() > 0.01                 # the walk has cycles: the root moves on
+    np.testing.assert_allclose(sol.trans, want, atol=1e-9)
+    np.testing.assert_allclose(sol.pose, foot_lock.lock_take(base.pose, want, base.contact), atol=1e-6)
+    plain.foot_lock = True
+    on_plain, on_scaled = plain.solve(ori, acc, mode="online"), scaled.solve(ori, acc, mode="online")
+    assert np.array_equal(on_plain.trans, on_scaled.trans)
+
+
+@pytest.mark.parametrize("value", [1.5, -1, "strong"])
+def test_a_bad_card_strength_is_refused(tmp_path, value):
+    import json
+    import shutil
+
+    from gaip_mocap.gaip_blender.errors import ModelError
+    from gaip_mocap.gaip_blender.translation import TranslationModel
+    folder = tmp_path / "m"
+    folder.mkdir()
+    for name in ("translation.onnx", "translation.json"):
+        shutil.copyfile(SHIPPED.parent / name, folder / name)
+    card = folder / "translation.json"
+    data = json.loads(card.read_text())
+    data["fusion"]["zupt_strength"] = value
+    card.write_text(json.dumps(data))
+    with pytest.raises(ModelError, match="zupt_strength"):
+        TranslationModel(folder / "translation.onnx")
