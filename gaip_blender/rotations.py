@@ -80,22 +80,26 @@ def axis_angle_to_matrix(aa):
     """Rodrigues' formula, I + sin(t)/t K + (1 - cos t)/t^2 K^2, written out element by element (the same
     matrix as through the quaternion, with fewer array passes)."""
     aa = np.asarray(aa, dtype=np.float64)
-    t = np.sqrt((aa * aa).sum(-1))
+    out = np.empty(aa.shape[:-1] + (3, 3))
+    for i, row in enumerate(rodrigues_entries(aa[..., 0], aa[..., 1], aa[..., 2])):
+        for j, value in enumerate(row):
+            out[..., i, j] = value
+    return out
+
+
+def rodrigues_entries(x, y, z):
+    """The nine entries (rows of three) of the rotation of axis-angle components x, y, z (arrays of one
+    shape): axis_angle_to_matrix's arithmetic, for callers that keep matrices in another layout."""
+    t = np.sqrt(x * x + y * y + z * z)
     small = t < 1e-6
     safe = np.where(small, 1.0, t)
     a = np.where(small, 1.0, np.sin(t) / safe)
     b = np.where(small, 0.5, (1.0 - np.cos(t)) / (safe * safe))
-    x, y, z = aa[..., 0], aa[..., 1], aa[..., 2]
     bx, by, bz, ax, ay, az = b * x, b * y, b * z, a * x, a * y, a * z
     bxy, bxz, byz = bx * y, bx * z, by * z
-    out = np.empty(aa.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1.0 - by * y - bz * z
-    out[..., 1, 1] = 1.0 - bx * x - bz * z
-    out[..., 2, 2] = 1.0 - bx * x - by * y
-    out[..., 0, 1], out[..., 1, 0] = bxy - az, bxy + az
-    out[..., 0, 2], out[..., 2, 0] = bxz + ay, bxz - ay
-    out[..., 1, 2], out[..., 2, 1] = byz - ax, byz + ax
-    return out
+    return ((1.0 - by * y - bz * z, bxy - az, bxz + ay),
+            (bxy + az, 1.0 - bx * x - bz * z, byz - ax),
+            (bxz - ay, byz + ax, 1.0 - bx * x - by * y))
 
 
 def matrix_to_axis_angle(m):
@@ -110,14 +114,40 @@ def matrix_to_6d(m):
 _NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
+LONG = 4096  # rows from which columns_to_rotation works on whole coordinate rows (a take, not a frame)
+
+
 def columns_to_rotation(a1, a2):
     """Gram-Schmidt: columns b1 = a1/|a1|, b2 = a2 without its b1 part, normalised, b3 = b1 x b2. Written
-    with few numpy calls: the live path (online_blend) runs it once per frame on 24 joints."""
+    with few numpy calls: the live path (online_blend) runs it once per frame on 24 joints. From LONG
+    rows on (a whole take), the same arithmetic runs on one long row per coordinate instead: numpy's
+    sums over an axis of 3 cost more than the arithmetic (about 7x slower on 3600 frames x 24 joints)."""
+    a1, a2 = np.asarray(a1), np.asarray(a2)
+    if a1.size >= 3 * LONG and a1.shape == a2.shape:
+        return _columns_to_rotation_rows(a1, a2)
     b1 = a1 / np.maximum(np.sqrt((a1 * a1).sum(axis=-1, keepdims=True)), _EPS)
     a2 = a2 - (b1 * a2).sum(axis=-1, keepdims=True) * b1
     b2 = a2 / np.maximum(np.sqrt((a2 * a2).sum(axis=-1, keepdims=True)), _EPS)
     b3 = b1[..., _NEXT] * b2[..., _AFTER] - b1[..., _AFTER] * b2[..., _NEXT]
     return np.stack([b1, b2, b3], axis=-1)
+
+
+def _columns_to_rotation_rows(a1, a2):
+    """columns_to_rotation on (N, 3) inputs as coordinate rows x, y, z of length N."""
+    x1, y1, z1 = np.moveaxis(a1.reshape(-1, 3), -1, 0)
+    x2, y2, z2 = np.moveaxis(a2.reshape(-1, 3), -1, 0)
+    n1 = np.maximum(np.sqrt(x1 * x1 + y1 * y1 + z1 * z1), _EPS)
+    x1, y1, z1 = x1 / n1, y1 / n1, z1 / n1
+    d = x1 * x2 + y1 * y2 + z1 * z2
+    x2, y2, z2 = x2 - d * x1, y2 - d * y1, z2 - d * z1
+    n2 = np.maximum(np.sqrt(x2 * x2 + y2 * y2 + z2 * z2), _EPS)
+    x2, y2, z2 = x2 / n2, y2 / n2, z2 / n2
+    out = np.empty(a1.shape[:-1] + (3, 3), np.result_type(a1, a2))
+    flat = out.reshape(-1, 9)   # row-major: entry 3 r + c is column c's coordinate r
+    flat[:, 0], flat[:, 3], flat[:, 6] = x1, y1, z1
+    flat[:, 1], flat[:, 4], flat[:, 7] = x2, y2, z2
+    flat[:, 2], flat[:, 5], flat[:, 8] = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2
+    return out
 
 
 def sixd_to_matrix(d6):

@@ -28,7 +28,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import online_protocol as op
-from .rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from .rotations import axis_angle_to_matrix, matrix_to_axis_angle, rodrigues_entries
 from .skeleton import IMU_JOINTS, PARENTS
 
 DEFAULT_STRENGTH = 1.0
@@ -102,14 +102,19 @@ def _log(r):
     """Axis-angle (...,3) of rotations (...,3,3). Closed form from the trace and the skew part, a fraction of
     rotations.matrix_to_axis_angle's quaternion route on the few rows a live push has; turns past ~150
     degrees, where the closed form loses the axis, go through that route."""
-    w = 0.5 * np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
-    c = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
-    s = np.sqrt((w * w).sum(-1))
-    out = w * (np.arctan2(s, c) / np.maximum(s, 1e-12))[..., None]   # angle / sin(angle) -> 1 as s -> 0
-    wide = c < -0.85
+    out, wide = _log_closed(lambda i, j: r[..., i, j])
     if wide.any():
         out[wide] = matrix_to_axis_angle(r[wide])
     return out
+
+
+def _log_closed(entry):
+    """(axis-angle (..., 3), where the closed form loses the axis (...)) from entry(i, j), the arrays of
+    the matrices' entries (i, j)."""
+    w = 0.5 * np.stack([entry(2, 1) - entry(1, 2), entry(0, 2) - entry(2, 0), entry(1, 0) - entry(0, 1)], -1)
+    c = 0.5 * (entry(0, 0) + entry(1, 1) + entry(2, 2) - 1.0)
+    s = np.sqrt((w * w).sum(-1))
+    return w * (np.arctan2(s, c) / np.maximum(s, 1e-12))[..., None], c < -0.85   # angle / sin -> 1 as s -> 0
 
 
 def _turns(pose, ori, sigma):
@@ -125,6 +130,56 @@ def _turns(pose, ori, sigma):
     return own_local, smooth_over_time(_log(np.swapaxes(own, -1, -2) @ measured), sigma)
 
 
+LONG = 256  # frames from which a single take is anchored with time as the last axis (_anchor_long)
+LONG_DTYPE = np.float32  # its products: the take's pose is float32, and they cost half as much (6e-8 apart)
+
+
+def _mm(a, b):
+    """Products of (..., 3, 3, T) matrices, time last: nine long rows per matrix instead of T tiny products."""
+    return (a[..., :, 0, None, :] * b[..., 0, None, :, :] + a[..., :, 1, None, :] * b[..., 1, None, :, :]
+            + a[..., :, 2, None, :] * b[..., 2, None, :, :])
+
+
+def _mtm(a, b):
+    """a^T b for (..., 3, 3, T) matrices."""
+    return (a[..., 0, :, None, :] * b[..., 0, None, :, :] + a[..., 1, :, None, :] * b[..., 1, None, :, :]
+            + a[..., 2, :, None, :] * b[..., 2, None, :, :])
+
+
+def _anchor_long(pose, ori, strength, sigma):
+    """anchor() of one take (T, 24, 3, 3) with the matrices' time as their last axis: the same arithmetic as
+    _turns, smooth_over_time and axis_angle_to_matrix, on rows of T values (numpy's stacked 3x3 products
+    cost about twice as much on a take)."""
+    num = pose.shape[0]
+    rows = np.ascontiguousarray(np.moveaxis(pose[:, _CHAIN + _JOINTS], 0, -1), LONG_DTYPE)   # (C + K, 3, 3, T)
+    glob = {0: rows[0]}
+    for i, j in enumerate(_CHAIN[1:], 1):
+        glob[j] = _mm(glob[int(PARENTS[j])], rows[i])
+    own_local = rows[len(_CHAIN):]
+    own = _mm(np.stack([glob[p] for p in _PARENTS_OF]), own_local)
+    rel = _mtm(own, np.ascontiguousarray(np.moveaxis(np.asarray(ori)[:, _SENSORS], 0, -1), LONG_DTYPE))
+    rel = rel.astype(np.float64)   # the log's arctan2 and the exp's 1 - cos want the precision
+    turn, wide = _log_closed(lambda i, j: rel[:, i, j])                                # (K, T, 3)
+    if wide.any():
+        k, t = np.nonzero(wide)
+        turn[k, t] = matrix_to_axis_angle(rel[k, :, :, t])
+    # the correction kernel along time, renormalised at the ends
+    smooth, weight = np.zeros_like(turn), np.zeros(num)
+    for tap, shift in zip(_taps(float(sigma)), range(-RADIUS, RADIUS + 1)):
+        a, b = max(0, -shift), min(num, num - shift)
+        if a < b:
+            smooth[:, a:b] += tap * turn[:, a + shift:b + shift]
+            weight[a:b] += tap
+    v = strength * smooth / weight[:, None]
+    turn_m = np.empty(own_local.shape)
+    for i, row in enumerate(rodrigues_entries(v[..., 0], v[..., 1], v[..., 2])):
+        for j, value in enumerate(row):
+            turn_m[:, i, j] = value
+    out = pose.copy()
+    out[:, _JOINTS] = np.moveaxis(_mm(own_local, turn_m), -1, 0)
+    return out
+
+
 def anchor(pose, ori, strength=DEFAULT_STRENGTH, sigma=CORRECTION_SIGMA):
     """pose (...,T,24,3,3) local rotations, ori (...,T,6,3,3) the sensor bones' measured world orientations
     (the engine's input, for the same frames) -> the anchored pose, a new array of pose's dtype; `pose`
@@ -134,6 +189,8 @@ def anchor(pose, ori, strength=DEFAULT_STRENGTH, sigma=CORRECTION_SIGMA):
     if strength == 0.0:
         return pose
     pose = np.asarray(pose)
+    if pose.ndim == 4 and pose.shape[0] >= LONG:
+        return _anchor_long(pose, ori, strength, sigma)
     own_local, turn = _turns(pose, ori, sigma)
     out = pose.copy()
     # the bone's world orientation becomes own @ exp(turn): its local one, parent^T own exp(turn), is

@@ -94,3 +94,15 @@ def test_orthonormalize():
     o = R.orthonormalize(m)
     assert np.allclose(o @ np.swapaxes(o, -1, -2), np.eye(3), atol=1e-10)
     assert np.allclose(np.linalg.det(o), 1.0)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_a_long_gram_schmidt_runs_on_coordinate_rows_with_the_same_result(dtype):
+    rng = np.random.default_rng(3)
+    a1 = rng.normal(size=(R.LONG // 8, 24, 3)).astype(dtype)     # 24 joints a frame: past LONG rows
+    a2 = rng.normal(size=a1.shape).astype(dtype)
+    whole = R.columns_to_rotation(a1, a2)
+    parts = np.concatenate([R.columns_to_rotation(a1[i:i + 50], a2[i:i + 50]) for i in range(0, len(a1), 50)])
+    assert a1.shape[0] * 24 >= R.LONG > 50 * 24 and whole.dtype == dtype
+    assert np.abs(whole - parts).max() < (1e-5 if dtype == np.float32 else 1e-12)
+    assert np.abs(np.swapaxes(whole, -1, -2) @ whole - np.eye(3)).max() < (1e-4 if dtype == np.float32 else 1e-12)

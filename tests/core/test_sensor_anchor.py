@@ -105,6 +105,23 @@ def test_online_windows_anchor_their_read_rows_as_a_whole_window_would():
     assert np.abs(tail[:, :op.OUTPUT_INDEX] - pose[:, :op.OUTPUT_INDEX]).max() == 0.0
 
 
+@pytest.mark.parametrize("strength,sigma", [(1.0, sa.CORRECTION_SIGMA), (0.6, 0.0)])
+def test_a_long_take_is_anchored_as_the_short_form_anchors_it(monkeypatch, strength, sigma):
+    """From sa.LONG frames on a take runs with time as the last axis; the figures are the short form's,
+    wide turns (the log's quaternion route) and the kernel's renormalised ends included."""
+    num = sa.LONG + 40
+    pose = _pose(num, seed=11)
+    rng = np.random.default_rng(12)
+    ori = _measured(pose, rng.normal(0.0, 0.3, (6, 3)))
+    ori = ori @ axis_angle_to_matrix(rng.normal(0.0, 0.05, ori.shape[:-2] + (3,)))
+    ori[50:53, 2] = ori[50:53, 2] @ axis_angle_to_matrix(np.array([2.9, 0.0, 0.0]))   # past the closed form
+    long = sa.anchor(pose.astype(np.float32), ori, strength, sigma)
+    monkeypatch.setattr(sa, "LONG", 10 ** 9)
+    short = sa.anchor(pose.astype(np.float32), ori, strength, sigma)
+    assert long.dtype == np.float32 and np.abs(long - short).max() < 1e-6
+    assert np.abs(long - pose).max() > 0.1
+
+
 def test_log_and_exp_agree_with_the_quaternion_route_up_to_a_half_turn():
     from gaip_mocap.gaip_blender.rotations import axis_angle_to_quat, quat_to_matrix
     rng = np.random.default_rng(9)
