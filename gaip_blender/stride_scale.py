@@ -7,8 +7,11 @@ themselves: between two mid-stances of one foot the ankle is almost still at bot
 the sensor's free acceleration over the gait cycle, with the velocity known at both ends (a zero-velocity
 update, ZUPT), gives how far the sensor moved; add the turn of the shank about the ankle and that is how
 far the ankle moved. Its horizontal length over the horizontal travel of the same ankle as the take
-has it (the fused root plus the pose's ankle, in the world) is the cycle's ratio. The root's horizontal velocity is then scaled by 1 + strength * (ratio - 1), with the
-median ratio of the nearby cycles of both feet. Heights and headings stay the fusion's.
+has it (the fused root plus the pose's ankle, in the world) is the cycle's ratio. The root's horizontal
+velocity is then scaled by 1 + strength * (ratio - 1), with the median ratio of the nearby cycles of both
+feet. Heights and headings stay the fusion's. The translation card's `fusion.zupt_strength` sets the
+strength; the shipped card leaves it off, because the update under-measures real strides by a few per
+cent (docs/results.md, "Stride scaling").
 
 Details (docs/references.md#stride-scaling):
 - a stance is where the contact head says the foot is down, with hysteresis (on above STANCE_ON, off
@@ -18,7 +21,7 @@ Details (docs/references.md#stride-scaling):
   ankle: v_site = -d/dt(r), r = R_shank (1 - SITE_FRACTION) * shin, the vector from the sensor site to the
   ankle. The velocity integrated from the first ZUPT point misses the second one's by e; e is taken out
   linearly over the cycle (what takes a constant acceleration bias out exactly).
-- a cycle counts when it lasts MIN_CYCLE_S to MAX_CYCLE_S and the root moves at least MIN_TRAVEL_M in it;
+- a cycle counts when it lasts MIN_CYCLE_S to MAX_CYCLE_S and the take's ankle moves at least MIN_TRAVEL_M;
   its ratio is clipped to RATIO_RANGE.
 - the ratio at a frame is the median over the cycles whose middle is within HORIZON_S of it; with no
   cycle near, 1 (the fusion's own travel).
@@ -89,8 +92,8 @@ def _cycle_ratio(lever, lever_rate, acc, ankle_world, fps):
     sensor site to ankle, lever_rate (2,3) its time derivative at both ends, acc (n,3) the sensor's free
     acceleration, ankle_world (2,3) the take's ankle at both ends (root + root-relative joint)."""
     travel = (ankle_world[1] - ankle_world[0])[[0, 2]]
-    root = float(np.hypot(*travel))
-    if root < MIN_TRAVEL_M:
+    taken = float(np.hypot(*travel))
+    if taken < MIN_TRAVEL_M:
         return None
     v = np.empty_like(acc)
     v[0] = -lever_rate[0]
@@ -98,7 +101,7 @@ def _cycle_ratio(lever, lever_rate, acc, ankle_world, fps):
     miss = v[-1] + lever_rate[1]
     v -= miss[None] * (np.arange(len(v)) / (len(v) - 1))[:, None]
     ankle = (np.sum(0.5 * (v[1:] + v[:-1]), axis=0) / fps + lever[-1] - lever[0])[[0, 2]]
-    return float(np.clip(np.hypot(*ankle) / root, *RATIO_RANGE))
+    return float(np.clip(np.hypot(*ankle) / taken, *RATIO_RANGE))
 
 
 def _cycle_ok(t0, t1, fps):

@@ -56,7 +56,8 @@ def onnx_predictor(model):
 
 def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,)):
     """{weight: aggregate metrics} of the fused trajectories of prepared clips ({(weight, gain): ...} when
-    more than one gain, {(weight, gain, zupt_strength): ...} when more than one zupt strength); with lock (clips prepared with keep_pose) the feet are the foot lock's and
+    more than one gain, {(weight, gain, zupt_strength): ...} when more than one zupt strength); with lock
+    (clips prepared with keep_pose) the feet are the foot lock's and
     "angle_cost_deg" joins the metrics. net: a TranslationNet, or a callable clip -> (contact, velocity)
     (onnx_predictor)."""
     run = net if callable(net) and not isinstance(net, torch.nn.Module) else (lambda c: predict(net, c))
