@@ -1,4 +1,4 @@
-"""Stride scaling: the root travels as far per gait cycle as the shank sensors say the feet did (numpy).
+"""Stride scaling: the root travels at least as far per gait cycle as the shank sensors say the feet did (numpy).
 
 The fused root (gaip_blender.root_motion) moves as far as the pose's planted foot carries it. Where the
 pose under-swings long strides (the unsensed thighs), the root falls short of the true path, and on
@@ -10,8 +10,12 @@ far the ankle moved. Its horizontal length over the horizontal travel of the sam
 has it (the fused root plus the pose's ankle, in the world) is the cycle's ratio. The root's horizontal
 velocity is then scaled by 1 + strength * (ratio - 1), with the median ratio of the nearby cycles of both
 feet. Heights and headings stay the fusion's. The translation card's `fusion.zupt_strength` sets the
-strength; the shipped card leaves it off, because the update under-measures real strides by a few per
-cent (docs/results.md, "Stride scaling").
+strength (0 or absent: off; translation 1.5.0 ships 0.75, docs/results.md "Stride scaling").
+
+The scaling only lengthens. A real ankle is not still at mid-stance (the foot rolls forward over its
+sole), so the update under-measures a stride by a few per cent (measured on the corpus: 3-7 %). A ratio
+under 1 is therefore no evidence that the take over-travels, while one well over 1 is evidence that it
+under-travels; the ratio is clipped to RATIO_RANGE, which starts at 1.
 
 Details (docs/references.md#stride-scaling):
 - a stance is where the contact head says the foot is down, with hysteresis (on above STANCE_ON, off
@@ -21,19 +25,20 @@ Details (docs/references.md#stride-scaling):
   ankle: v_site = -d/dt(r), r = R_shank (1 - SITE_FRACTION) * shin, the vector from the sensor site to the
   ankle. The velocity integrated from the first ZUPT point misses the second one's by e; e is taken out
   linearly over the cycle (what takes a constant acceleration bias out exactly).
-- a cycle counts when it lasts MIN_CYCLE_S to MAX_CYCLE_S and the take's ankle moves at least MIN_TRAVEL_M;
-  its ratio is clipped to RATIO_RANGE.
+- a cycle counts when it lasts MIN_CYCLE_S to MAX_CYCLE_S and the take's ankle moves at least
+  MIN_TRAVEL_M in it: a walking stride. Shorter steps (dancing, stepping on the spot) are where the
+  scaling pushed roots that should stay (chosen on validation and HDM05 bd, docs/results.md).
 - the ratio at a frame is the median over the cycles whose middle is within HORIZON_S of it; with no
   cycle near, 1 (the fusion's own travel).
 - offline only: a cycle is known half a stance after it ends, so online the scale could only come from
   the strides before; measured that way (a causal tracker, frames scaled by the cycles already known) it
-  did not help on the data the setting was chosen on (docs/results.md, "Stride scaling"), so a live stream
-  and a take solved online keep the fusion's travel, and the re-solve after a take gets the scaling.
+  did not help on the data the setting was chosen on, so a live stream and a take solved online keep the
+  fusion's travel, and the re-solve after a take gets the scaling.
 
-The root's start, its heights and the foot lock's work are untouched; a strength of 0 returns the trans
-it was given. Where the lever arm comes from: the sensor sits on the upper shin, SITE_FRACTION of the
-shin below the knee (the position mocap_data's IMU synthesis uses); a real strap sits somewhere near
-there, and the lever only enters through the shank's turn at the two ZUPT points.
+The root's start and its heights are untouched, and the foot lock runs after it; a strength of 0 returns
+the trans it was given. Where the lever arm comes from: the sensor sits on the upper shin, SITE_FRACTION
+of the shin below the knee (the position mocap_data's IMU synthesis uses); a real strap sits somewhere
+near there, and the lever only enters through the shank's turn at the two ZUPT points.
 """
 import numpy as np
 
@@ -45,8 +50,8 @@ STANCE_ON, STANCE_OFF = 0.6, 0.4
 STANCE_GAP = 6  # frames
 MIN_STANCE = 4  # frames
 MIN_CYCLE_S, MAX_CYCLE_S = 0.5, 2.0
-MIN_TRAVEL_M = 0.15
-RATIO_RANGE = (0.6, 1.8)
+MIN_TRAVEL_M = 0.5  # metres: a stride, not a step on the spot
+RATIO_RANGE = (1.0, 1.8)  # lengthen only (the update under-measures)
 HORIZON_S = 0.6
 SHINS = np.array([(1.0 - SITE_FRACTION) * np.asarray(REST_OFFSETS[j], np.float64) for _, j in LEGS])
 

@@ -5,7 +5,7 @@
            [--cache cache/corpus]
            [--weights 1,0.95,0.9,0.85,0.8] [--max-skate 1.0] [--report-holdout]
            [--foot-lock] [--max-angle-cost DEG] [--gains 1,1.04,1.08] [--anchor STRENGTH]
-           [--zupt 0,0.5,1]
+           [--zupt 0,0.5,1] [--guard val,crosslab_select] [--max-guard-rise 0.5]
 
 On the walking and running clips of the training split (never the held-out, validation or cross-lab
 ones, which the figures are reported on), for each foot_weight: drift and foot skating of the fused
@@ -23,7 +23,11 @@ every gain; the choice is then a pair, passed to models.translation_export as --
 engine does when it anchors (gaip_blender.sensor_anchor); the translation graph still gets the graph's
 own joints. --zupt adds the stride scaling's strength to the grid (gaip_blender.stride_scale, offline, after
 the fusion and before the lock, as the engine runs it); the choice is then a triple, passed to
-models.translation_export as --foot-weight, --stride-gain and --zupt-strength.
+models.translation_export as --foot-weight, --stride-gain and --zupt-strength. --guard (with --onnx) also
+solves the clips of those splits that are not walking or running as a bake does (gaip_blender.engine with its
+defaults, the candidate's fusion), and a candidate then needs their mean drift and foot skating each at most
+--max-guard-rise (percentage points, cm/s) above the same fusion without stride scaling, on every guard split:
+the stride scaling is meant for gait, and must not push the root of other motion around.
 """
 import argparse
 import sys
@@ -83,9 +87,36 @@ def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,)):
     return out
 
 
-def choose(results, max_skate, max_angle_cost=None):
+def guard_rises(engine, clips_by_split, keys):
+    """{key: {split: (drift rise, skate rise)}} for (weight, gain, zupt_strength) keys: the mean drift (%) and
+    foot skating (cm/s) of the clips, solved offline by engine with that fusion, minus the same with zupt 0."""
+    tm = engine.translation
+    means = {}
+    for w, g, z in {(w, g, z) for w, g, z in keys} | {(w, g, 0.0) for w, g, _ in keys}:
+        tm.foot_weight, tm.stride_gain, tm.zupt_strength = w, g, z
+        for split, clips in clips_by_split.items():
+            rows = []
+            for c in clips:
+                sol = engine.solve(c["ori"], c["acc"])
+                m = TM.sequence_metrics(sol.trans, sol.joints, c["joints"], engine.fps)
+                rows.append([np.nan if m[k] is None else m[k] for k in ("drift_pct", "foot_skate_cm_s")])
+            means[(w, g, z, split)] = _finite_means(np.array(rows, np.float64).reshape(-1, 2))
+    # a figure no clip of a split has (no window travels far enough for a drift) rises by nothing
+    return {(w, g, z): {sp: tuple(float(x) for x in np.nan_to_num(means[(w, g, z, sp)] - means[(w, g, 0.0, sp)]))
+                        for sp in clips_by_split} for w, g, z in keys}
+
+
+def _finite_means(rows):
+    """Column means over the finite entries of rows (N, K); NaN for a column with none."""
+    ok = np.isfinite(rows)
+    return np.where(ok.any(axis=0), np.where(ok, rows, 0.0).sum(axis=0) / np.maximum(ok.sum(axis=0), 1), np.nan)
+
+
+def choose(results, max_skate, max_angle_cost=None, rises=None, max_rise=None):
+    """rises: guard_rises' output; a key in it passes only when every rise is at most max_rise."""
     ok = [w for w, a in results.items() if a["foot_skate_cm_s"] and a["foot_skate_cm_s"]["mean"] <= max_skate
-          and (max_angle_cost is None or a["angle_cost_deg"]["mean"] <= max_angle_cost)]
+          and (max_angle_cost is None or a["angle_cost_deg"]["mean"] <= max_angle_cost)
+          and (rises is None or max(max(r) for r in rises[w].values()) <= max_rise)]
     if ok:
         return min(ok, key=lambda w: results[w]["drift_pct"]["mean"])
     first = next(iter(results))   # none passes: TransPose's plain fusion
@@ -121,7 +152,13 @@ def main(argv=None):
                          "(gaip_blender.sensor_anchor; default 0: the graph's own joints, as for 1.3.0)")
     ap.add_argument("--zupt", default="0",
                     help="stride scaling strengths to try with every pair (gaip_blender.stride_scale; default 0)")
+    ap.add_argument("--guard", default=None, metavar="SPLITS",
+                    help="with --onnx and --zupt: splits whose clips other than walking and running bound the choice")
+    ap.add_argument("--max-guard-rise", type=float, default=0.5,
+                    help="with --guard: the largest rise in their drift (points) and foot skating (cm/s)")
     args = ap.parse_args(argv)
+    if args.guard and not (args.onnx and "," in args.zupt):
+        ap.error("--guard needs --onnx (the engine runs the graph) and more than one --zupt strength")
     torch.set_num_threads(2)
     if args.checkpoint:
         net = load_checkpoint(args.checkpoint)[0].net
@@ -136,15 +173,24 @@ def main(argv=None):
     gains = [float(g) for g in args.gains.split(",")]
     zupts = [stride_scale.check_strength(z) for z in args.zupt.split(",")]
     results = grid(net, clips, weights, lock=lock, gains=gains, zupts=zupts)
+    rises = None
+    if args.guard:
+        from .translation_eval import split_clips
+        guarded = Engine(args.pose_model, translation=args.onnx)
+        others = {sp: [c for c in split_clips(args.cache, sp) if not c.get("mirrored")
+                       and activity_of(c.get("file", "")) not in LOCOMOTION] for sp in args.guard.split(",")}
+        rises = guard_rises(guarded, others, list(results))
     for w, a in results.items():
-        print(_line(w, a))
-    best = choose(results, args.max_skate, args.max_angle_cost if lock else None)
+        print(_line(w, a) + ("" if rises is None else "; guard rise (drift, skate): " + ", ".join(
+            f"{sp} {d:+.2f} / {k:+.2f}" for sp, (d, k) in rises[w].items())))
+    best = choose(results, args.max_skate, args.max_angle_cost if lock else None, rises, args.max_guard_rise)
     chosen = f"foot_weight {best[0]:g}, stride_gain {best[1]:g}" if isinstance(best, tuple) else f"foot_weight {best:g}"
     if isinstance(best, tuple) and len(best) > 2:
         chosen += f", zupt_strength {best[2]:g}"
     print(f"{len(clips)} training walking/running clips; chosen {chosen} (lowest drift with foot "
           f"skating <= {args.max_skate:g} cm/s" + (f" after the foot lock, angle cost <= {args.max_angle_cost:g} deg"
-                                                   if lock else "") + ")")
+                                                   if lock else "")
+          + (f", guard rises <= {args.max_guard_rise:g} on {args.guard}" if rises else "") + ")")
     if args.report_holdout:
         held = [prepare(c, engine, lock, args.anchor) for c in read_cache(args.cache, "train")
                 if is_holdout(c) and not c.get("mirrored") and activity_of(c.get("file", "")) in LOCOMOTION]

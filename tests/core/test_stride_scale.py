@@ -1,6 +1,7 @@
 """gaip_blender.stride_scale: the shank sensors' zero-velocity update measures the stride of a synthetic
-walk whose geometry is known, so a root that under-travels is stretched to the true path; heights, the
-start and a take without gait cycles stay as they were; the engine applies it offline only."""
+walk whose geometry is known, so a root that under-travels is stretched to the true path, and one that
+over-travels is left alone; heights, the start, short steps and a take without gait cycles stay as they
+were; the engine applies it offline only."""
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,21 @@ def test_the_root_is_stretched_to_the_path_the_feet_walked(strength):
     np.testing.assert_allclose(speed, want * np.diff(true_z[mid]).mean() * FPS, rtol=0.03)
     assert np.array_equal(out[:, 1], trans[:, 1]) and np.array_equal(out[0], trans[0])
     assert np.abs(out[:, 0]).max() == 0                          # no sideways travel made up
+
+
+def test_the_scaling_only_lengthens():
+    """The update under-measures real strides, so a take that travels further than it says is not shortened."""
+    trans, joints, contact, ori, acc, _ = synthetic_walk(under=1.25)
+    cycles = ss.take_cycles(trans, joints, contact, ori, acc, FPS)
+    assert len(cycles) >= 8 and np.all(cycles[:, 1] == 1.0)         # 0.8 measured, clipped to 1
+    assert np.allclose(ss.take_translation(trans, joints, contact, ori, acc, FPS, 1.0), trans)
+
+
+def test_steps_shorter_than_a_stride_do_not_count(monkeypatch):
+    trans, joints, contact, ori, acc, _ = synthetic_walk()
+    assert len(ss.take_cycles(trans, joints, contact, ori, acc, FPS)) >= 8
+    monkeypatch.setattr(ss, "MIN_TRAVEL_M", 0.8 * STRIDE + 0.01)   # the take's ankles cover 0.8 of a stride
+    assert len(ss.take_cycles(trans, joints, contact, ori, acc, FPS)) == 0
 
 
 def test_without_gait_cycles_or_at_strength_zero_the_root_is_unchanged():

@@ -63,6 +63,25 @@ def test_a_grid_of_zupt_strengths_is_keyed_by_triples_and_runs_the_stride_scalin
     assert TF.choose({(1.0, 1.0, 0.5): res[(1.0, 1.0, 0.5)]}, -1e9) == (1.0, 1.0, 0.0)   # none passes: plain
 
 
+def test_the_guard_keeps_out_a_strength_that_pushes_other_motion_around(tiny_pair, monkeypatch):  # noqa: F811
+    from gaip_mocap.gaip_blender import stride_scale
+    engine = Engine(*tiny_pair[:2])
+    clips = synthetic_clips(2, 150, 6)
+    seen = []
+    real = stride_scale.take_translation
+    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: seen.append(a[-1]) or real(*a))
+    keys = [(1.0, 1.0, 0.0), (1.0, 1.0, 1.0)]
+    rises = TF.guard_rises(engine, {"val": clips}, keys)
+    assert set(rises) == set(keys) and rises[(1.0, 1.0, 0.0)]["val"] == (0.0, 0.0)
+    assert sorted(set(seen)) == [1.0]                    # strength 0 skips the scaling; 1 ran on every clip
+    def agg(drift):
+        return {"drift_pct": {"mean": drift}, "foot_skate_cm_s": {"mean": 0.0}, "angle_cost_deg": {"mean": 0.1}}
+    results = {keys[0]: agg(9.0), keys[1]: agg(7.0)}
+    fake = {keys[0]: {"val": (0.0, 0.0)}, keys[1]: {"val": (0.2, 0.6)}}   # skating rises 0.6 cm/s
+    assert TF.choose(results, 1.0, 0.3, fake, 0.5) == keys[0]
+    assert TF.choose(results, 1.0, 0.3, fake, 0.7) == keys[1]
+
+
 def test_anchored_clips_fuse_from_the_anchored_feet_and_feed_the_graph_its_own_joints(tiny_pair):  # noqa: F811
     from gaip_mocap.gaip_blender import sensor_anchor
     from gaip_mocap.gaip_blender.fk import root_relative_joints
