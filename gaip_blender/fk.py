@@ -1,6 +1,7 @@
 """Forward kinematics over the SMPL tree (numpy)."""
 import numpy as np
 
+from . import frame_math as fm
 from .skeleton import PARENTS, REST_OFFSETS
 
 
@@ -62,8 +63,10 @@ _LEVELS = _depth_levels()
 def root_relative_joints(local_rots, offsets=REST_OFFSETS, parents=PARENTS):
     """local_rots (...,24,3,3) -> joint positions (...,24,3) relative to the root joint, world-oriented
     (what the pose graph's `joints` output holds). The tree is walked a depth level at a time, a few
-    numpy calls per level, so one frame costs little (the live path calls it once per frame)."""
+    numpy calls per level; a single frame of the SMPL tree (the live path's) goes through _frame_joints."""
     local_rots = np.asarray(local_rots, dtype=np.float64)
+    if local_rots.shape == (24, 3, 3) and offsets is REST_OFFSETS and parents is PARENTS:
+        return _frame_joints(local_rots)
     offsets = np.asarray(offsets, dtype=np.float64)
     levels = _LEVELS if parents is PARENTS else _depth_levels(parents)
     glob = np.empty_like(local_rots)
@@ -74,3 +77,21 @@ def root_relative_joints(local_rots, offsets=REST_OFFSETS, parents=PARENTS):
         glob[..., joints, :, :] = gp @ local_rots[..., joints, :, :]
         pos[..., joints, :] = pos[..., par, :] + (gp @ offsets[idx, :, None])[..., 0]
     return pos
+
+
+_OFFSETS_T = [tuple(float(x) for x in row) for row in np.asarray(REST_OFFSETS, dtype=np.float64)]
+_PARENT_LIST = [int(p) for p in PARENTS]
+_HAS_CHILD = [j in set(_PARENT_LIST) for j in range(len(PARENTS))]
+
+
+def _frame_joints(local_rots):
+    """root_relative_joints of one frame (24,3,3) float64 on Python floats (gaip_blender.frame_math):
+    a fraction of the level-wise numpy calls' cost on 24 joints."""
+    rows = local_rots.tolist()
+    glob, pos = [rows[0]] + [None] * 23, [(0.0, 0.0, 0.0)] + [None] * 23
+    for j in range(1, 24):
+        p = _PARENT_LIST[j]
+        pos[j] = fm.add(pos[p], fm.mv(glob[p], _OFFSETS_T[j]))
+        if _HAS_CHILD[j]:
+            glob[j] = fm.mm(glob[p], rows[j])
+    return np.array(pos)

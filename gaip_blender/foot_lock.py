@@ -16,8 +16,11 @@ The decision uses only the current frame and the past, so a take locks exactly a
 (`lock_take` == `StreamLock` frame by frame). Nothing moves the root, the pelvis or the upper body.
 Method and sources: docs/references.md#root-translation ("Foot lock").
 """
+import math
+
 import numpy as np
 
+from . import frame_math as fm
 from .skeleton import REST_OFFSETS
 
 LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))  # (hip, knee, ankle, foot) of the left and the right leg
@@ -214,32 +217,37 @@ class LockState:
         return _ease((self.age[f] + 1) / (self.release_frames + 1))
 
     def step(self, free_feet, contact):
-        """free_feet (2,3) world positions of the feet as posed, contact (2,) -> (targets (2,3), active (2,))."""
-        targets = np.array(free_feet, dtype=np.float64)
-        active = np.zeros(2, bool)
+        """free_feet (2,3) world positions of the feet as posed, contact (2,) -> (targets (2,3), active (2,)).
+        One frame of two feet: Python floats (gaip_blender.frame_math), as cheap for a take's loop as live."""
+        feet = [tuple(f) for f in np.asarray(free_feet, dtype=np.float64).tolist()]
+        targets, active = list(feet), [False, False]
         for f in range(2):
-            free = targets[f].copy()
+            free, p = feet[f], float(contact[f])
             if self.locked[f]:
-                slid = np.linalg.norm(free - self.spot[f]) > self.max_slide
-                if contact[f] < self.off or slid:
+                slid = fm.norm(fm.sub(free, self.spot[f])) > self.max_slide
+                if p < self.off or slid:
                     # ease out from where the foot was last shown (a lock still easing in is not on its spot yet)
                     self.locked[f], self.slid[f], self.age[f], self.spot[f] = False, bool(slid), 0, self.shown[f]
-            elif self.spot[f] is not None and contact[f] >= self.on and not self.slid[f]:
+            elif self.spot[f] is not None and p >= self.on and not self.slid[f]:
                 # landing again while still easing out: lock where the foot is now, no jump
                 w = self._weight(f)
-                self.spot[f], self.locked[f], self.age[f] = self.spot[f] + (free - self.spot[f]) * w, True, \
-                    self.ease_frames
-            elif self.spot[f] is None and contact[f] >= self.on:
+                self.spot[f], self.locked[f], self.age[f] = _between(self.spot[f], free, w), True, self.ease_frames
+            elif self.spot[f] is None and p >= self.on:
                 self.spot[f], self.locked[f], self.age[f] = free, True, 0
             if self.spot[f] is None:
                 continue
             w = self._weight(f)
-            targets[f], active[f] = self.spot[f] + (free - self.spot[f]) * w, w < 1.0
-            self.shown[f] = targets[f].copy()
+            targets[f], active[f] = _between(self.spot[f], free, w), w < 1.0
+            self.shown[f] = targets[f]
             self.age[f] += 1
             if not self.locked[f] and self.age[f] > self.release_frames:
                 self.spot[f], self.slid[f] = None, False   # eased out: free again
-        return targets, active
+        return np.array(targets), np.array(active)
+
+
+def _between(spot, free, w):
+    """spot + (free - spot) * w."""
+    return fm.add(spot, fm.scale(fm.sub(free, spot), w))
 
 
 def _pelvis(trans):
@@ -296,10 +304,66 @@ class StreamLock:
 
     def step(self, pose_t, trans_t, contact_t):
         """-> the locked pose (24,3,3), the dtype given; `pose_t` itself when no foot is held."""
-        out = np.array(pose_t, dtype=np.float64)[None]
-        chain = _all_chains(out)
-        targets, active = self.state.step(free_feet_world(out, trans_t, chain)[0], contact_t)
+        rows = np.asarray(pose_t, dtype=np.float64).tolist()
+        pelvis = fm.add(_OFF_T[0], tuple(float(x) for x in np.asarray(trans_t).reshape(3)))
+        chains = [_frame_chain(rows, leg) for leg in (0, 1)]
+        targets, active = self.state.step([fm.add(c[1][3], pelvis) for c in chains], contact_t)
         if not active.any():
             return pose_t
-        _apply(out, np.asarray(trans_t)[None], targets[None], active[None], chain)
-        return out[0].astype(np.asarray(pose_t).dtype, copy=False)
+        out = np.array(pose_t, dtype=np.float64)
+        for leg in np.flatnonzero(active):
+            hip, knee, ankle, _ = LEGS[leg]
+            out[hip], out[knee], out[ankle] = _reach_frame(chains[leg], fm.sub(tuple(targets[leg].tolist()), pelvis))
+        return out.astype(np.asarray(pose_t).dtype, copy=False)
+
+
+# -- one frame (the live path): _chains and _reach_rows on Python floats ---------------------------------
+_OFF_T = [tuple(float(x) for x in row) for row in _OFF]
+
+
+def _frame_chain(rows, leg):
+    """_chains of one leg of one frame; rows: the pose's 24 local rotations as nested lists."""
+    hip, knee, ankle, foot = LEGS[leg]
+    g0 = rows[0]
+    gh = fm.mm(g0, rows[hip])
+    gk = fm.mm(gh, rows[knee])
+    ga = fm.mm(gk, rows[ankle])
+    ph = fm.mv(g0, _OFF_T[hip])
+    pk = fm.add(ph, fm.mv(gh, _OFF_T[knee]))
+    pa = fm.add(pk, fm.mv(gk, _OFF_T[ankle]))
+    pf = fm.add(pa, fm.mv(ga, _OFF_T[foot]))
+    return (g0, gh, gk, ga), (ph, pk, pa, pf)
+
+
+def _reach_frame(chain, foot_target):
+    """_reach_rows for one leg of one frame -> the new local rotations of its hip, knee and ankle."""
+    (g0, gh, gk, ga), (ph, pk, pa, pf) = chain
+    axis = fm.column(gh, 0)
+    thigh, shin = fm.sub(pk, ph), fm.sub(pa, pk)
+    un, nv = fm.dot(thigh, axis), fm.dot(axis, shin)
+    p, q, c = fm.dot(thigh, shin) - un * nv, fm.dot(thigh, fm.cross(axis, shin)), un * nv
+    uu_vv = fm.dot(thigh, thigh) + fm.dot(shin, shin)
+    longest = math.sqrt(max(uu_vv + 2.0 * (math.hypot(p, q) + c), 0.0)) * (1.0 - 1e-9)
+    heel = fm.sub(pa, pf)
+    if fm.norm(fm.sub(fm.add(foot_target, heel), ph)) > longest:
+        turn = _roll_frame(foot_target, heel, ph, longest)
+        ga, heel = fm.mm(turn, ga), fm.mv(turn, heel)
+    ankle_target = fm.add(foot_target, heel)
+    d = fm.norm(fm.sub(ankle_target, ph))
+    want = 0.5 * (d * d - uu_vv) - c
+    angle = math.atan2(q, p) + math.acos(fm.clip(want / max(math.hypot(p, q), 1e-12), -1.0, 1.0))
+    bend = fm.rodrigues(axis, (angle + math.pi) % (2 * math.pi) - math.pi)
+    swing = fm.rotation_between(fm.sub(fm.add(pk, fm.mv(bend, shin)), ph), fm.sub(ankle_target, ph))
+    gh_new = fm.mm(swing, gh)
+    gk_new = fm.mm(fm.mm(swing, bend), gk)
+    return fm.mtm(g0, gh_new), fm.mtm(gh_new, gk_new), fm.mtm(gk_new, ga)
+
+
+def _roll_frame(foot_target, heel, hip, longest):
+    """_roll for one leg of one frame."""
+    to_hip = fm.sub(hip, foot_target)
+    axis, s = fm.unit(fm.cross(heel, to_hip))
+    w, h = fm.norm(to_hip), fm.norm(heel)
+    start = math.atan2(s, fm.dot(heel, to_hip))
+    cos = fm.clip((w * w + h * h - longest * longest) / max(2 * w * h, 1e-12), -1.0, 1.0)
+    return fm.rodrigues(axis, fm.clip(start - math.acos(cos), 0.0, start))

@@ -93,11 +93,24 @@ def planted(trans, contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DE
     """trans (T,3) or (3,) plus plant_offset; with floor=True the height is clamped again, for the keyed
     pose. The whole take (Engine.solve online) and the live stream (OnlineStream) both go through it."""
     trans = np.asarray(trans, dtype=np.float64)
+    if trans.shape == (3,) and not floor:   # one live frame: the same arithmetic on Python floats
+        side, w = _support(contact, low, high, foot_weight)
+        foot = FOOT_JOINTS[side]
+        keyed_foot = np.asarray(keyed_joints, dtype=np.float64)[foot].tolist()
+        fused_foot = np.asarray(fused_joints, dtype=np.float64)[foot].tolist()
+        return np.array([t + -w * (k - f) for t, k, f in zip(trans.tolist(), keyed_foot, fused_foot)])
     keyed = np.asarray(keyed_joints, dtype=np.float64).reshape(-1, 24, 3)
     out = trans.reshape(-1, 3) + plant_offset(contact, keyed, fused_joints, low, high, foot_weight)
     if floor:
         out[:, 1] = np.maximum(out[:, 1], floor_height(keyed))
     return out.reshape(trans.shape)
+
+
+def _support(contact, low, high, foot_weight):
+    """One frame's (supporting foot 0 | 1, its fusion weight): fused_velocity's argmax and weight."""
+    left, right = (float(c) for c in np.asarray(contact).reshape(2))
+    side = 1 if right > left else 0
+    return side, foot_weight * min(max(((right if side else left) - low) / (high - low), 0.0), 1.0)
 
 
 def integrate(velocity, fps, start):
@@ -142,10 +155,13 @@ class RootTracker:
             pos = start_translation(joints)
             if self.origin is not None:
                 pos[[0, 2]] = np.asarray(self.origin, dtype=np.float64)[[0, 2]]
-        else:
-            v = fused_velocity(np.asarray(contact)[None], np.asarray(velocity)[None], joints[None], self.fps,
-                               self.prev_joints, self.low, self.high, self.foot_weight, self.stride_gain)[0]
-            pos = self.position + v / self.fps
+        else:   # fused_velocity of one frame, on Python floats
+            side, w = _support(contact, self.low, self.high, self.foot_weight)
+            foot, fps, gain = FOOT_JOINTS[side], self.fps, w * self.stride_gain
+            now, before = joints[foot].tolist(), self.prev_joints[foot].tolist()
+            v = [gain * (-(n - b) * fps) + (1.0 - w) * u
+                 for n, b, u in zip(now, before, np.asarray(velocity, dtype=np.float64).reshape(3).tolist())]
+            pos = self.position + np.array(v) / fps
         if self.floor:
             pos[1] = max(pos[1], floor_height(joints[None])[0])
         self.position, self.prev_joints = pos, joints

@@ -15,6 +15,7 @@ to hold and the model would be fed invented data.
 Live streams (SampleHolder) hold the last valid sample and cannot look ahead, so a stream starts only
 once each sensor has delivered one valid sample. Offline and live give the same input after that.
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,12 +30,21 @@ _EYE = np.eye(3)
 
 
 def _frame_mask(ori, acc):
-    """One frame (the live path), (6,) bool: a few numpy calls on tiny arrays are cheapest."""
-    dev = np.swapaxes(ori, -1, -2) @ ori
-    dev -= _EYE
-    bad = ~(np.isfinite(ori).all(axis=(-1, -2)) & np.isfinite(acc).all(axis=-1))
-    bad |= np.einsum("...i,...i->...", acc, acc) > ACC_LIMIT ** 2
-    return bad | (np.abs(dev).max(axis=(-1, -2)) > ROT_TOL) | (np.linalg.det(ori) < 0)
+    """One frame (the live path), (6,) bool, on Python floats: numpy's per-call cost is most of the work
+    on six 3x3 matrices. A sum of a sample's twelve numbers is finite only when each of them is (a sum
+    that overflows means numbers that fail the other tests anyway)."""
+    bad = []
+    for r, (x, y, z) in zip(np.asarray(ori, np.float64).reshape(6, 9).tolist(), np.asarray(acc, np.float64).tolist()):
+        a0, a1, a2, a3, a4, a5, a6, a7, a8 = r
+        if not math.isfinite(a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7 + a8 + x + y + z):
+            bad.append(True)
+            continue
+        dev = max(abs(a0 * a0 + a3 * a3 + a6 * a6 - 1.0), abs(a1 * a1 + a4 * a4 + a7 * a7 - 1.0),
+                  abs(a2 * a2 + a5 * a5 + a8 * a8 - 1.0), abs(a0 * a1 + a3 * a4 + a6 * a7),
+                  abs(a0 * a2 + a3 * a5 + a6 * a8), abs(a1 * a2 + a4 * a5 + a7 * a8))
+        det = a0 * (a4 * a8 - a5 * a7) - a1 * (a3 * a8 - a5 * a6) + a2 * (a3 * a7 - a4 * a6)
+        bad.append(x * x + y * y + z * z > ACC_LIMIT ** 2 or dev > ROT_TOL or det < 0)
+    return np.array(bad)
 
 
 def _take_mask(ori, acc):
@@ -63,7 +73,7 @@ def invalid_mask(ori, acc, valid=None):
     acc = np.asarray(acc)
     # NaN compares False everywhere, so the finiteness test alone catches it
     with np.errstate(invalid="ignore", over="ignore"):
-        bad = _frame_mask(ori, acc) if ori.size <= 6 * 9 else _take_mask(ori, acc)
+        bad = _frame_mask(ori, acc) if ori.shape == (6, 3, 3) else _take_mask(ori, acc)
     if valid is not None:
         bad |= ~np.asarray(valid, dtype=bool)
     return bad
@@ -152,6 +162,12 @@ class SampleHolder:
         still holds identity/zero for unseen sensors and must not be fed to the model.
         """
         bad = invalid_mask(ori_t, acc_t, valid_t)
+        if not bad.any():   # the usual frame: a plain copy
+            self.ori[:] = ori_t
+            self.acc[:] = acc_t
+            self.seen[:] = True
+            self.filled[:] = False
+            return self.ori, self.acc
         good = ~bad
         self.ori[good] = np.asarray(ori_t)[good]
         self.acc[good] = np.asarray(acc_t)[good]

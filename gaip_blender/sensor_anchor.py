@@ -108,6 +108,22 @@ def _log(r):
     return out
 
 
+_SKEW_PICK = np.array([[3, 2, 1], [2, 3, 0], [1, 0, 3]])        # [v]x from (x, y, z, 0)
+_SKEW_SIGN = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
+
+
+def _exp(v):
+    """Rotations (...,3,3) of axis-angles v (...,3): rotations.axis_angle_to_matrix's Rodrigues formula as
+    I + a K + b K^2 with K = [v]x, in a third of its array steps (the few rows of a live push)."""
+    t = np.sqrt(np.einsum("...i,...i->...", v, v))
+    small = t < 1e-6
+    safe = np.where(small, 1.0, t)
+    a = np.where(small, 1.0, np.sin(t) / safe)[..., None, None]
+    b = np.where(small, 0.5, (1.0 - np.cos(t)) / (safe * safe))[..., None, None]
+    k = np.concatenate([v, np.zeros(v.shape[:-1] + (1,))], axis=-1)[..., _SKEW_PICK] * _SKEW_SIGN
+    return np.eye(3) + a * k + b * (k @ k)
+
+
 def _log_closed(entry):
     """(axis-angle (..., 3), where the closed form loses the axis (...)) from entry(i, j), the arrays of
     the matrices' entries (i, j)."""
@@ -213,5 +229,5 @@ def anchor_windows(pose, ori, strength=DEFAULT_STRENGTH):
     own_local, turn = _turns(pose[..., first:, :, :, :], np.asarray(ori)[..., first:, :, :, :], CORRECTION_SIGMA)
     out = pose.copy()
     read = out[..., op.OUTPUT_INDEX:, :, :, :]       # a view: rows OUTPUT_INDEX.. written in place
-    read[..., _JOINTS, :, :] = own_local[..., RADIUS:, :, :, :] @ axis_angle_to_matrix(strength * turn[..., RADIUS:, :, :])
+    read[..., _JOINTS, :, :] = own_local[..., RADIUS:, :, :, :] @ _exp(strength * turn[..., RADIUS:, :, :])
     return out

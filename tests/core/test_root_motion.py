@@ -140,3 +140,21 @@ def test_the_stride_gain_scales_the_planted_foots_share_only():
     tracker = RM.RootTracker(FPS, foot_weight=0.8, stride_gain=1.1)
     live = np.stack([tracker.step(c, v, j) for c, v, j in zip(contact, velocity, joints)])
     np.testing.assert_allclose(live, whole, atol=1e-12)
+
+
+def test_one_live_frame_plants_and_fuses_as_the_whole_take():
+    rng = np.random.default_rng(7)
+    fused = stepping_joints(60, rng)
+    keyed = fused + rng.normal(scale=0.01, size=fused.shape)
+    contact = rng.uniform(size=(60, 2))
+    contact[::7] = contact[::7, ::-1]                       # either foot supporting
+    velocity = rng.normal(size=(60, 3))
+    settings = dict(low=0.3, high=0.8, foot_weight=0.8)
+    whole = RM.take_translation(contact, velocity, fused, FPS, stride_gain=1.2, **settings)
+    tracker = RM.RootTracker(FPS, stride_gain=1.2, **settings)
+    live = np.stack([tracker.step(c, v, j) for c, v, j in zip(contact, velocity, fused)])
+    np.testing.assert_allclose(live, whole, atol=1e-12)
+    planted = RM.planted(whole, contact, keyed, fused, **settings)
+    frames = np.stack([RM.planted(whole[t], contact[t], keyed[t], fused[t], **settings) for t in range(60)])
+    np.testing.assert_allclose(frames, planted, atol=1e-15)
+    assert np.abs(planted - whole).max() > 1e-3

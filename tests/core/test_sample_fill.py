@@ -54,3 +54,23 @@ def test_hold_copies_the_last_valid_sample_and_keeps_the_rest_untouched():
     keep = ~bad
     assert np.array_equal(res.ori[keep], ori[keep].astype(np.float32))
     assert np.array_equal(res.acc[keep], acc[keep].astype(np.float32))
+
+
+def test_the_live_holder_feeds_what_the_take_fill_does_once_every_sensor_was_seen():
+    from gaip_mocap.gaip_blender.sample_fill import SampleHolder
+    ori, acc = defective_take(num=200, seed=2)
+    ori, acc = ori.astype(np.float32), acc.astype(np.float32)
+    res = fill_invalid(ori, acc, dtype=np.float32)
+    bad = invalid_mask(ori, acc)
+    ready = int(np.max(np.argmax(~bad, axis=0)))              # the frame every sensor has been valid by
+    holder = SampleHolder()
+    clean = 0
+    for t in range(len(ori)):
+        o, a = holder.apply(ori[t], acc[t])
+        assert (holder.filled == bad[t]).all()
+        if t >= ready:
+            assert holder.ready
+            np.testing.assert_array_equal(o, res.ori[t])
+            np.testing.assert_array_equal(a, res.acc[t])
+        clean += not bad[t].any()
+    assert 0 < clean < len(ori)                                 # both the plain copy and the hold were used
