@@ -78,18 +78,38 @@ def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
             out[name] = x
             continue
         x = np.asarray(x)
-        num, rot = len(x), name in rotations
+        rot = name in rotations
         src = np.ascontiguousarray(np.swapaxes(x[..., :2], -1, -2), np.float32) if rot else x  # (..., 2, 3) columns as rows
         res = np.empty(x.shape, dtype)
-        for lo in range(0, num, BLOCK):
-            hi = min(num, lo + BLOCK)
-            seg = _reflected(src, lo - r, hi + r)
-            total = w32[0] * seg[:hi - lo]
-            for i in range(1, 2 * r + 1):
-                total += w32[i] * seg[i:i + hi - lo]
+        for lo, hi, total in _smoothed_blocks(src, r, w32):
             res[lo:hi] = columns_to_rotation(total[..., 0, :], total[..., 1, :]) if rot else total
         out[name] = res
     return out
+
+
+def _smoothed_blocks(src, r, w32):
+    """(lo, hi, src[lo:hi] smoothed by the normalised taps w32 of radius r) over blocks of BLOCK frames."""
+    num = len(src)
+    for lo in range(0, num, BLOCK):
+        hi = min(num, lo + BLOCK)
+        seg = _reflected(src, lo - r, hi + r)
+        total = w32[0] * seg[:hi - lo]
+        for i in range(1, 2 * r + 1):
+            total += w32[i] * seg[i:i + hi - lo]
+        yield lo, hi, total
+
+
+def smooth_along_time(x, sigma):
+    """(T, ...) values that are not rotations -> float32, smoothed along the first axis as smooth_take
+    smooths them (the same taps, odd reflections past either end, so a linear trend passes unchanged)."""
+    x = np.asarray(x)
+    r, w = taps(sigma)
+    if r == 0 or not len(x):
+        return x.astype(np.float32)
+    res = np.empty(x.shape, np.float32)
+    for lo, hi, total in _smoothed_blocks(x, r, (w / w.sum()).astype(np.float32)):
+        res[lo:hi] = total
+    return res
 
 
 class TakeSmooth:

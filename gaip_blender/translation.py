@@ -5,7 +5,11 @@ A pose card names its translation graph with `"translation": {"onnx_file": "tran
 path relative to the card's folder). A card without that key has no translation: takes bake in place
 (`find_translation` returns None and a note saying so). The translation card's own `fusion` block holds
 the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, `stride_gain`, 1 when absent, and
-`zupt_strength`, gaip_blender.stride_scale's strength, 0 (off) when absent).
+`zupt_strength`, gaip_blender.stride_scale's strength, 0 (off) when absent), and `joints_sigma`: the Gaussian,
+in frames, that the pose graph's joints are smoothed with along time before they reach this graph (0 or
+absent: as they are). The network learnt its contacts from joints solved from clean sensors; under real
+sensor noise the pose graph's joints jitter from frame to frame, and the contact head, which reads their
+velocities, loses the ground (docs/results.md, "Contacts under sensor noise").
 
 Graph I/O (docs/dev-interfaces.md, "Translation graph"): inputs ori (B,T,6,3,3), acc (B,T,6,3) as the
 pose graph takes them and joints (B,T,24,3), the pose graph's `joints` output for the same frames;
@@ -18,6 +22,7 @@ import numpy as np
 
 from .errors import ModelError
 from .model_card import default_card_path, verify_model
+from .output_smoothing import check_sigma, smooth_along_time
 from .root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from .stride_scale import check_strength as check_zupt_strength
 
@@ -26,6 +31,7 @@ CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32",
 CONTRACT_OUTPUTS = {"contact": ("float32", (None, None, 2)), "velocity": ("float32", (None, None, 3))}
 CONTRACT = (CONTRACT_INPUTS, CONTRACT_OUTPUTS, tuple(CONTRACT_OUTPUTS))
 CARD_KEY = "translation"
+MAX_JOINTS_SIGMA = 5.0  # frames: the online window's future, past which the smoothing's taps are cut anyway
 NO_TRANSLATION = "has no translation model: takes are baked in place (the root stays at its rest position)"
 NO_JOINTS = "has no joints output, which the translation model needs: takes are baked in place"
 
@@ -51,10 +57,21 @@ class TranslationModel:
             self.zupt_strength = check_zupt_strength(fusion.get("zupt_strength", 0.0))
         except ValueError as err:
             raise ModelError(f"translation card of {self.path}: fusion.zupt_strength: {err}") from None
+        try:
+            self.joints_sigma = check_sigma(fusion.get("joints_sigma", 0.0))
+        except (TypeError, ValueError) as err:
+            raise ModelError(f"translation card of {self.path}: fusion.joints_sigma: {err}") from None
+        if self.joints_sigma > MAX_JOINTS_SIGMA:
+            raise ModelError(f"translation card of {self.path}: fusion.joints_sigma must be at most "
+                             f"{MAX_JOINTS_SIGMA:g} frames, got {self.joints_sigma:g}")
         self.fps = float(self.card.get("fps", 60))
 
     def run(self, ori, acc, joints):
-        """ori (B,T,6,3,3), acc (B,T,6,3), joints (B,T,24,3) float32 -> (contact (B,T,2), velocity (B,T,3))."""
+        """ori (B,T,6,3,3), acc (B,T,6,3), joints (B,T,24,3) float32 -> (contact (B,T,2), velocity (B,T,3)).
+        The joints are smoothed along T by joints_sigma first (each window on its own: a live window and the
+        same window of a take solved online get the same input)."""
+        if self.joints_sigma:
+            joints = np.moveaxis(smooth_along_time(np.moveaxis(np.asarray(joints), 1, 0), self.joints_sigma), 0, 1)
         contact, velocity = self.session.run(["contact", "velocity"], {
             "ori": ori, "acc": acc, "joints": np.ascontiguousarray(joints, dtype=np.float32)})
         return contact, velocity

@@ -3,7 +3,7 @@
     python -m models.translation_eval [--pose models/gaip.onnx] [--translation models/translation.onnx]
            [--cache cache/corpus] [--splits val,holdout,crosslab] [--noise none|light|realistic|...]
            [--json OUT] [--markdown] [--smooth SIGMA] [--foot-lock on|off] [--foot-weight W]
-           [--stride-gain G]
+           [--stride-gain G] [--joints-sigma S]
 
 Splits: val and crosslab of the corpus, and holdout = the train clips models/translation_data.py keeps
 out of translation training (the pose model trained on them). Each clip is solved by
@@ -15,7 +15,9 @@ remove on that motion (the last column of --markdown). --noise re-synthesises th
 with mocap_data.imu_realism (seeded per clip) instead of the cache's clean ones. --smooth: the engine's
 output smoothing, sigma in frames (default the engine's; 0: off); the keyed joints, and so the foot
 skating, are the smoothed ones, as in a bake. --foot-lock (default on, as in a bake): the legs the foot lock
-keys (gaip_blender.foot_lock); off scores the feet as the pose has them.
+keys (gaip_blender.foot_lock); off scores the feet as the pose has them. --foot-weight, --stride-gain and
+--joints-sigma (the Gaussian the translation graph's joints are smoothed with, gaip_blender.translation)
+override the translation card's values, as experiments.
 """
 import argparse
 import json
@@ -25,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gaip_mocap.gaip_blender.output_smoothing import check_sigma
 from gaip_mocap.mocap_data import translation_metrics as TM
 from gaip_mocap.mocap_data.activity import ACTIVITIES, LOCOMOTION, activity_of
 from gaip_mocap.mocap_data.root_truth import planted_truth
@@ -88,7 +91,8 @@ def summarise(per_clip):
 
 
 def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("offline", "online"),
-                   realism=None, per_clip=None, smooth=None, foot_lock=True, foot_weight=None, stride_gain=None):
+                   realism=None, per_clip=None, smooth=None, foot_lock=True, foot_weight=None, stride_gain=None,
+                   joints_sigma=None):
     """{split: {"offline": summary, "online": summary}}; per_clip (a list) collects every clip's row."""
     from gaip_mocap.gaip_blender.engine import Engine
     engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True, smooth=smooth, foot_lock=foot_lock)
@@ -98,6 +102,8 @@ def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("of
         engine.translation.foot_weight = float(foot_weight)
     if stride_gain is not None:
         engine.translation.stride_gain = float(stride_gain)
+    if joints_sigma is not None:
+        engine.translation.joints_sigma = check_sigma(joints_sigma)
     res = {}
     for split in splits:
         clips = split_clips(cache, split)
@@ -151,6 +157,8 @@ def main(argv=None):
                     help="the fusion's foot_weight instead of the translation card's (an experiment)")
     ap.add_argument("--stride-gain", type=float, default=None,
                     help="the fusion's stride_gain instead of the translation card's (an experiment)")
+    ap.add_argument("--joints-sigma", type=check_sigma, default=None, metavar="S",
+                    help="smooth the translation graph's joints by S frames instead of the card's (an experiment)")
     args = ap.parse_args(argv)
     if args.smooth is None:
         from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
@@ -158,13 +166,14 @@ def main(argv=None):
     rows = []
     res = evaluate_cache(args.pose, args.translation, args.cache, args.splits.split(","), args.modes.split(","),
                          Realism.parse(args.noise), rows, args.smooth,
-                         args.foot_lock == "on", args.foot_weight, args.stride_gain)
+                         args.foot_lock == "on", args.foot_weight, args.stride_gain, args.joints_sigma)
     print(markdown(res))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"noise": args.noise, "smooth": args.smooth,
                                          "foot_lock": args.foot_lock == "on",
                                          "foot_weight": args.foot_weight, "stride_gain": args.stride_gain,
+                                         "joints_sigma": args.joints_sigma,
                                          "summary": res,
                                          "per_clip": rows}, indent=1))
         print(f"wrote {args.json}")

@@ -3,6 +3,7 @@
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
            [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
            [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH] [--zupt-strength Z]
+           [--joints-sigma S]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
 translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
@@ -18,7 +19,9 @@ fusion and fresh metrics, the training record carried over. --foot-weight and --
 card's fusion block (choose them with python -m
 models.translation_fusion; the metrics are then scored with them, as a bake runs: output smoothing and the
 foot lock at the engine's defaults). --zupt-strength goes into it as zupt_strength (gaip_blender.stride_scale;
-left out when 0, which is also what a card without it means).
+left out when 0, which is also what a card without it means). --joints-sigma likewise goes in as joints_sigma:
+the Gaussian (frames) the engine smooths the pose graph's joints with before this graph reads them
+(gaip_blender.translation; left out when 0).
 """
 import argparse
 import json
@@ -31,6 +34,8 @@ import numpy as np
 import torch
 
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
+from gaip_mocap.gaip_blender.output_smoothing import check_sigma
+from gaip_mocap.gaip_blender.translation import MAX_JOINTS_SIGMA
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
 from gaip_mocap.gaip_blender.stride_scale import check_strength as stride_strength
@@ -48,6 +53,11 @@ IO_SPEC = {
     "fusion": "gaip_blender/root_motion.py: supporting foot = the more likely one, weight "
               "clip((p - low) / (high - low), 0, 1) of the velocity that keeps it still",
 }
+
+
+JOINTS_SIGMA_CHOSEN_BY = ("python -m gaip_mocap.devtools.contact_sweep (val and HDM05 bd, clean and with noisy "
+                          "sensors: the smallest sigma whose contact head under noise finds the ground at least as "
+                          "well as it did on clean sensors without smoothing)")
 
 
 def load_checkpoint(path):
@@ -127,6 +137,8 @@ def main(argv=None):
                     help="scale of the planted foot's velocity (default 1)")
     ap.add_argument("--zupt-strength", type=stride_strength, default=0.0, metavar="Z",
                     help="stride scaling strength 0..1 (gaip_blender.stride_scale; default 0: off)")
+    ap.add_argument("--joints-sigma", type=_joints_sigma, default=0.0, metavar="S",
+                    help="smooth the joints this graph reads by S frames (gaip_blender.translation; default 0: off)")
     ap.add_argument("--chosen-by", default=None,
                     help="how foot_weight, stride_gain and zupt_strength were chosen (for the card)")
     args = ap.parse_args(argv)
@@ -179,7 +191,17 @@ def fusion_block(args):
         block["chosen_with_anchor"] = args.fusion_anchor
     if args.zupt_strength:
         block["zupt_strength"] = args.zupt_strength
+    if args.joints_sigma:
+        block["joints_sigma"] = args.joints_sigma
+        block["joints_sigma_chosen_by"] = JOINTS_SIGMA_CHOSEN_BY
     return block
+
+
+def _joints_sigma(value):
+    sigma = check_sigma(value)
+    if sigma > MAX_JOINTS_SIGMA:
+        raise argparse.ArgumentTypeError(f"at most {MAX_JOINTS_SIGMA:g} frames, got {sigma:g}")
+    return sigma
 
 
 def write_and_score(args, out, cfg, extra):
