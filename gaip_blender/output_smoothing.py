@@ -21,6 +21,7 @@ Rotations are averaged as matrices and brought back to rotations by Gram-Schmidt
 does. Joint positions are averaged as they are.
 """
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -66,6 +67,16 @@ def _reflected(src, a, b):
     return seg
 
 
+@lru_cache(maxsize=16)
+def _smoothing_matrix(num, sigma):
+    """(num, num) float64: smooth_along_time's map on num frames, the blocks applied to the identity."""
+    r, w = taps(sigma)
+    k = np.zeros((num, num))
+    for lo, hi, total in _smoothed_blocks(np.eye(num), r, w / w.sum()):
+        k[lo:hi] = total
+    return k
+
+
 def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
     """Offline: name -> (T, ...) arrays (None is passed through) -> the same, smoothed, centred; past a
     take's ends the frames are odd reflections (_reflected). A rotation's Gram-Schmidt reads only its
@@ -99,13 +110,19 @@ def _smoothed_blocks(src, r, w32):
         yield lo, hi, total
 
 
+SHORT = 64  # frames up to which smooth_along_time is one matrix product (a live window, not a take)
+
+
 def smooth_along_time(x, sigma):
     """(T, ...) values that are not rotations -> float32, smoothed along the first axis as smooth_take
-    smooths them (the same taps, odd reflections past either end, so a linear trend passes unchanged)."""
+    smooths them (the same taps, odd reflections past either end, so a linear trend passes unchanged). Up
+    to SHORT frames the same linear map is one (T, T) matrix product, a tenth of the array steps."""
     x = np.asarray(x)
     r, w = taps(sigma)
     if r == 0 or not len(x):
         return x.astype(np.float32)
+    if len(x) <= SHORT:
+        return (_smoothing_matrix(len(x), float(sigma)) @ x.reshape(len(x), -1)).reshape(x.shape).astype(np.float32)
     res = np.empty(x.shape, np.float32)
     for lo, hi, total in _smoothed_blocks(x, r, (w / w.sum()).astype(np.float32)):
         res[lo:hi] = total

@@ -96,3 +96,18 @@ def test_with_noisy_orientations_the_shipped_card_keeps_finding_the_ground():
     unsmoothed = engine.solve(noisy, acc).contact[truth].mean()
     assert truth.mean() > 0.3 and unsmoothed < 0.7 < clean - 0.1
     assert smoothed > clean - 0.05
+
+
+def test_a_short_window_is_smoothed_by_the_same_map_as_a_take():
+    from gaip_mocap.gaip_blender import output_smoothing as osm
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(40, 24, 3)).astype(np.float32)
+    r, w = osm.taps(1.5)
+    blocks = np.empty_like(x)
+    for lo, hi, total in osm._smoothed_blocks(x, r, (w / w.sum()).astype(np.float32)):
+        blocks[lo:hi] = total
+    short = osm.smooth_along_time(x, 1.5)                      # 40 <= SHORT: the matrix product
+    np.testing.assert_allclose(short, blocks, atol=2e-6)
+    assert np.abs(short - x).max() > 0.1
+    long = osm.smooth_along_time(np.concatenate([x] * 3), 1.5)  # the block path
+    np.testing.assert_allclose(long[50:70], osm.smooth_along_time(np.concatenate([x] * 3)[45:75], 1.5)[5:25], atol=2e-6)
