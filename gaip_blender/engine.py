@@ -33,7 +33,9 @@ window), and gaip_blender.root_motion fuses its contacts and velocity into `Solu
 IK of hip and knee; it decides from the present and the past only, so a take and the live stream lock alike.
 Offline, before the lock, when the translation card sets `fusion.zupt_strength`, gaip_blender.stride_scale
 scales the root's horizontal travel to the strides the shank sensors measure (online it is left out: see
-that module).
+that module); then, when it sets `fusion.root_sigma`, the root is smoothed along time by that Gaussian
+(output_smoothing.smooth_along_time, in float64; the foot lock after it keeps the planted feet on their
+spots). Live, the root would need frames that have not arrived, so online solves keep it as fused.
 """
 from dataclasses import dataclass
 
@@ -44,7 +46,7 @@ from . import online_protocol as op
 from . import sensor_anchor
 from . import stride_scale
 from .online_blend import StreamBlend, TakeBlend
-from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_take
+from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_along_time, smooth_take
 from . import root_motion
 from .errors import InputError
 from .fk import root_relative_joints
@@ -153,6 +155,11 @@ class Engine:
                 if keyed is None:
                     keyed = _keyed_joints(pose, graph_joints)
                 trans = stride_scale.take_translation(trans, keyed, contact, ori, acc, self.fps, tm.zupt_strength)
+            if tm.root_sigma and mode == "offline":
+                trans = smooth_along_time(trans, tm.root_sigma, np.float64)
+                if floor:   # the smoothing may take a foot under the floor it was kept above
+                    keyed = _keyed_joints(pose, graph_joints) if keyed is None else keyed
+                    trans[:, 1] = np.maximum(trans[:, 1], root_motion.floor_height(keyed))
             locked = fl.lock_take(pose, trans, contact) if self.foot_lock else pose
             if locked is not pose:
                 pose, keyed = locked, None

@@ -52,7 +52,7 @@ def taps(sigma):
 BLOCK = 2048  # frames per step of smooth_take: its temporaries stay in the CPU's cache
 
 
-def _reflected(src, a, b):
+def _reflected(src, a, b, dtype=np.float32):
     """src[a:b] for a range that may stick out of the take: frames before the first and after the last
     are odd reflections through them (2 x[0] - x[-i], 2 x[T-1] - x[2(T-1) - i]), so a linear trend
     continues and the smoothed ends neither lag nor lead."""
@@ -60,10 +60,10 @@ def _reflected(src, a, b):
     idx = np.arange(a, b)
     inside = np.clip(idx, 0, num - 1)
     mirror = np.clip(np.where(idx < 0, -idx, np.where(idx >= num, 2 * (num - 1) - idx, idx)), 0, num - 1)
-    seg = np.asarray(src[mirror], np.float32)
+    seg = np.asarray(src[mirror], dtype)
     out = idx != inside
     if out.any():
-        seg[out] = 2 * np.asarray(src[inside[out]], np.float32) - seg[out]
+        seg[out] = 2 * np.asarray(src[inside[out]], dtype) - seg[out]
     return seg
 
 
@@ -99,11 +99,12 @@ def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
 
 
 def _smoothed_blocks(src, r, w32):
-    """(lo, hi, src[lo:hi] smoothed by the normalised taps w32 of radius r) over blocks of BLOCK frames."""
+    """(lo, hi, src[lo:hi] smoothed by the normalised taps w32 of radius r) over blocks of BLOCK frames, in
+    the taps' dtype."""
     num = len(src)
     for lo in range(0, num, BLOCK):
         hi = min(num, lo + BLOCK)
-        seg = _reflected(src, lo - r, hi + r)
+        seg = _reflected(src, lo - r, hi + r, w32.dtype)
         total = w32[0] * seg[:hi - lo]
         for i in range(1, 2 * r + 1):
             total += w32[i] * seg[i:i + hi - lo]
@@ -113,18 +114,18 @@ def _smoothed_blocks(src, r, w32):
 SHORT = 64  # frames up to which smooth_along_time is one matrix product (a live window, not a take)
 
 
-def smooth_along_time(x, sigma):
-    """(T, ...) values that are not rotations -> float32, smoothed along the first axis as smooth_take
+def smooth_along_time(x, sigma, dtype=np.float32):
+    """(T, ...) values that are not rotations -> `dtype`, smoothed along the first axis as smooth_take
     smooths them (the same taps, odd reflections past either end, so a linear trend passes unchanged). Up
     to SHORT frames the same linear map is one (T, T) matrix product, a tenth of the array steps."""
     x = np.asarray(x)
     r, w = taps(sigma)
     if r == 0 or not len(x):
-        return x.astype(np.float32)
+        return x.astype(dtype)
     if len(x) <= SHORT:
-        return (_smoothing_matrix(len(x), float(sigma)) @ x.reshape(len(x), -1)).reshape(x.shape).astype(np.float32)
-    res = np.empty(x.shape, np.float32)
-    for lo, hi, total in _smoothed_blocks(x, r, (w / w.sum()).astype(np.float32)):
+        return (_smoothing_matrix(len(x), float(sigma)) @ x.reshape(len(x), -1)).reshape(x.shape).astype(dtype)
+    res = np.empty(x.shape, dtype)
+    for lo, hi, total in _smoothed_blocks(x, r, (w / w.sum()).astype(dtype)):
         res[lo:hi] = total
     return res
 

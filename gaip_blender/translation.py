@@ -9,7 +9,9 @@ the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, `
 in frames, that the pose graph's joints are smoothed with along time before they reach this graph (0 or
 absent: as they are). The network learnt its contacts from joints solved from clean sensors; under real
 sensor noise the pose graph's joints jitter from frame to frame, and the contact head, which reads their
-velocities, loses the ground (docs/results.md, "Contacts under sensor noise").
+velocities, loses the ground (docs/results.md, "Contacts under sensor noise"). `root_sigma`: the Gaussian,
+in frames, that an offline solve smooths the fused root with before the foot lock (0 or absent: off;
+gaip_blender.engine).
 
 Graph I/O (docs/dev-interfaces.md, "Translation graph"): inputs ori (B,T,6,3,3), acc (B,T,6,3) as the
 pose graph takes them and joints (B,T,24,3), the pose graph's `joints` output for the same frames;
@@ -31,7 +33,7 @@ CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32",
 CONTRACT_OUTPUTS = {"contact": ("float32", (None, None, 2)), "velocity": ("float32", (None, None, 3))}
 CONTRACT = (CONTRACT_INPUTS, CONTRACT_OUTPUTS, tuple(CONTRACT_OUTPUTS))
 CARD_KEY = "translation"
-MAX_JOINTS_SIGMA = 5.0  # frames: the online window's future, past which the smoothing's taps are cut anyway
+MAX_JOINTS_SIGMA = 5.0  # frames (joints_sigma, root_sigma): past 5/3 the taps are cut at the online window's future
 NO_TRANSLATION = "has no translation model: takes are baked in place (the root stays at its rest position)"
 NO_JOINTS = "has no joints output, which the translation model needs: takes are baked in place"
 
@@ -61,9 +63,14 @@ class TranslationModel:
             self.joints_sigma = check_sigma(fusion.get("joints_sigma", 0.0))
         except (TypeError, ValueError) as err:
             raise ModelError(f"translation card of {self.path}: fusion.joints_sigma: {err}") from None
-        if self.joints_sigma > MAX_JOINTS_SIGMA:
-            raise ModelError(f"translation card of {self.path}: fusion.joints_sigma must be at most "
-                             f"{MAX_JOINTS_SIGMA:g} frames, got {self.joints_sigma:g}")
+        try:
+            self.root_sigma = check_sigma(fusion.get("root_sigma", 0.0))
+        except (TypeError, ValueError) as err:
+            raise ModelError(f"translation card of {self.path}: fusion.root_sigma: {err}") from None
+        for key, value in (("joints_sigma", self.joints_sigma), ("root_sigma", self.root_sigma)):
+            if value > MAX_JOINTS_SIGMA:
+                raise ModelError(f"translation card of {self.path}: fusion.{key} must be at most "
+                                 f"{MAX_JOINTS_SIGMA:g} frames, got {value:g}")
         self.fps = float(self.card.get("fps", 60))
 
     def run(self, ori, acc, joints):

@@ -3,7 +3,7 @@
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
            [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
            [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH] [--zupt-strength Z]
-           [--joints-sigma S]
+           [--joints-sigma S] [--root-sigma S]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
 translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
@@ -21,7 +21,8 @@ models.translation_fusion; the metrics are then scored with them, as a bake runs
 foot lock at the engine's defaults). --zupt-strength goes into it as zupt_strength (gaip_blender.stride_scale;
 left out when 0, which is also what a card without it means). --joints-sigma likewise goes in as joints_sigma:
 the Gaussian (frames) the engine smooths the pose graph's joints with before this graph reads them
-(gaip_blender.translation; left out when 0).
+(gaip_blender.translation; left out when 0). --root-sigma goes in as root_sigma: the Gaussian (frames) an
+offline solve smooths the fused root with before the foot lock (gaip_blender.engine; left out when 0).
 """
 import argparse
 import json
@@ -58,6 +59,11 @@ IO_SPEC = {
 JOINTS_SIGMA_CHOSEN_BY = ("python -m gaip_mocap.devtools.contact_sweep (val and HDM05 bd, clean and with noisy "
                           "sensors: the smallest sigma whose contact head under noise finds the ground at least as "
                           "well as it did on clean sensors without smoothing)")
+
+
+ROOT_SIGMA_CHOSEN_BY = ("python -m gaip_mocap.devtools.root_sweep --sigmas 0,1,1.5,2,3 (val and HDM05 bd, "
+                        "clean sensors: the largest sigma at which the offline root's acceleration RMS stays at or "
+                        "above the ground truth's: as smooth as the real motion, not smoother)")
 
 
 def load_checkpoint(path):
@@ -139,6 +145,8 @@ def main(argv=None):
                     help="stride scaling strength 0..1 (gaip_blender.stride_scale; default 0: off)")
     ap.add_argument("--joints-sigma", type=_joints_sigma, default=0.0, metavar="S",
                     help="smooth the joints this graph reads by S frames (gaip_blender.translation; default 0: off)")
+    ap.add_argument("--root-sigma", type=_joints_sigma, default=0.0, metavar="S",
+                    help="smooth the offline root by S frames before the foot lock (default 0: off)")
     ap.add_argument("--chosen-by", default=None,
                     help="how foot_weight, stride_gain and zupt_strength were chosen (for the card)")
     args = ap.parse_args(argv)
@@ -194,6 +202,9 @@ def fusion_block(args):
     if args.joints_sigma:
         block["joints_sigma"] = args.joints_sigma
         block["joints_sigma_chosen_by"] = JOINTS_SIGMA_CHOSEN_BY
+    if args.root_sigma:
+        block["root_sigma"] = args.root_sigma
+        block["root_sigma_chosen_by"] = ROOT_SIGMA_CHOSEN_BY
     return block
 
 

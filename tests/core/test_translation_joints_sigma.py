@@ -111,3 +111,52 @@ def test_a_short_window_is_smoothed_by_the_same_map_as_a_take():
     assert np.abs(short - x).max() > 0.1
     long = osm.smooth_along_time(np.concatenate([x] * 3), 1.5)  # the block path
     np.testing.assert_allclose(long[50:70], osm.smooth_along_time(np.concatenate([x] * 3)[45:75], 1.5)[5:25], atol=2e-6)
+
+
+def test_an_offline_solve_smooths_the_root_before_the_lock_and_online_keeps_it():
+    """fusion.root_sigma on the real walk fixture with the shipped pair: the offline root is the fused root
+    smoothed (float64), the lock then plants that root; an online solve is left as fused."""
+    from pathlib import Path
+
+    from gaip_mocap.gaip_blender import foot_lock
+    from gaip_mocap.gaip_blender.importers import load_imu_file
+    root = Path(__file__).resolve().parents[2]
+    rec = load_imu_file(root / "tests" / "fixtures" / "takes" / "cmu07_05_walk.gtake")
+    ori, acc = rec.require_calibrated().astype(np.float32), rec.acc.astype(np.float32)
+    shipped = root / "models" / "gaip.onnx"
+    plain, smoothed = Engine(shipped, foot_lock=False), Engine(shipped)
+    assert smoothed.translation.root_sigma > 0
+    plain.translation.root_sigma = 0.0
+    base, sol = plain.solve(ori, acc), smoothed.solve(ori, acc)
+    want = smooth_along_time(base.trans, smoothed.translation.root_sigma, np.float64)
+    assert sol.trans.dtype == np.float64
+    np.testing.assert_allclose(sol.trans, want, atol=1e-12)
+    np.testing.assert_allclose(sol.pose, foot_lock.lock_take(base.pose, want, base.contact), atol=1e-6)
+    rough = lambda t: np.abs(np.diff(t, 2, axis=0)).mean()     # noqa: E731
+    assert rough(sol.trans) < 0.8 * rough(base.trans)
+    assert np.abs(sol.trans[-1] - base.trans[-1]).max() < 0.01      # the path itself is kept
+    plain.foot_lock = True
+    np.testing.assert_array_equal(plain.solve(ori, acc, mode="online").trans, smoothed.solve(ori, acc, mode="online").trans)
+
+
+@pytest.mark.parametrize("sigma", [-0.5, 6])
+def test_a_bad_root_sigma_is_refused(tiny_pair, tmp_path, sigma):  # noqa: F811
+    folder = tmp_path / "m"
+    shutil.copytree(tiny_pair[0].parent, folder)
+    card = folder / "translation.json"
+    data = json.loads(card.read_text())
+    data.setdefault("fusion", {})["root_sigma"] = sigma
+    card.write_text(json.dumps(data))
+    with pytest.raises(ModelError, match="root_sigma"):
+        TranslationModel(folder / "translation.onnx")
+
+
+def test_the_sweeps_choose_by_their_rules():
+    from gaip_mocap.devtools import contact_sweep, root_sweep
+    rows = [(0.0, (0.9, 0.8), (0.4, 0.1)), (1.0, (0.9, 0.8), (0.88, 0.79)), (1.5, (0.9, 0.8), (0.91, 0.81)),
+            (2.0, (0.92, 0.83), (0.92, 0.83))]
+    assert contact_sweep.choose(rows) == (1.5, True)
+    assert contact_sweep.choose(rows[:2]) == (1.0, False)
+    assert root_sweep.choose({0.0: (12.0,), 1.0: (8.0,), 1.5: (7.0,), 2.0: (6.4,)}, 6.7) == 1.5
+    assert root_sweep.choose({0.0: (6.0,), 1.0: (5.0,)}, 6.7) == 0.0
+    assert abs(root_sweep.root_rms(np.stack([np.arange(10.0) ** 2 / 2, np.zeros(10), np.zeros(10)], -1), 1.0) - 1.0) < 1e-12
