@@ -138,6 +138,8 @@ def test_the_engine_scales_the_offline_root_before_the_lock_and_leaves_online_al
     plain, scaled = Engine(SHIPPED, foot_lock=False), Engine(SHIPPED)
     plain.translation.zupt_strength = 0.0
     scaled.translation.zupt_strength = 1.0
+    for e in (plain, scaled):       # the root smoothing after it has its own test (test_translation_joints_sigma)
+        e.translation.root_sigma = 0.0
     base = plain.solve(ori, acc)
     sol = scaled.solve(ori, acc)
     want = ss.take_translation(base.trans, root_relative_joints(base.pose), base.contact, ori, acc, plain.fps, 1.0)
