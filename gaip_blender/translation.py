@@ -33,7 +33,7 @@ CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32",
 CONTRACT_OUTPUTS = {"contact": ("float32", (None, None, 2)), "velocity": ("float32", (None, None, 3))}
 CONTRACT = (CONTRACT_INPUTS, CONTRACT_OUTPUTS, tuple(CONTRACT_OUTPUTS))
 CARD_KEY = "translation"
-MAX_JOINTS_SIGMA = 5.0  # frames (joints_sigma, root_sigma): past 5/3 the taps are cut at the online window's future
+MAX_SIGMA = 5.0  # frames (joints_sigma, root_sigma): past 5/3 the taps are cut at the online window's future
 NO_TRANSLATION = "has no translation model: takes are baked in place (the root stays at its rest position)"
 NO_JOINTS = "has no joints output, which the translation model needs: takes are baked in place"
 
@@ -59,18 +59,15 @@ class TranslationModel:
             self.zupt_strength = check_zupt_strength(fusion.get("zupt_strength", 0.0))
         except ValueError as err:
             raise ModelError(f"translation card of {self.path}: fusion.zupt_strength: {err}") from None
-        try:
-            self.joints_sigma = check_sigma(fusion.get("joints_sigma", 0.0))
-        except (TypeError, ValueError) as err:
-            raise ModelError(f"translation card of {self.path}: fusion.joints_sigma: {err}") from None
-        try:
-            self.root_sigma = check_sigma(fusion.get("root_sigma", 0.0))
-        except (TypeError, ValueError) as err:
-            raise ModelError(f"translation card of {self.path}: fusion.root_sigma: {err}") from None
-        for key, value in (("joints_sigma", self.joints_sigma), ("root_sigma", self.root_sigma)):
-            if value > MAX_JOINTS_SIGMA:
+        for key in ("joints_sigma", "root_sigma"):   # frames; 0 when absent
+            try:
+                value = check_sigma(fusion.get(key, 0.0))
+            except (TypeError, ValueError) as err:
+                raise ModelError(f"translation card of {self.path}: fusion.{key}: {err}") from None
+            if value > MAX_SIGMA:
                 raise ModelError(f"translation card of {self.path}: fusion.{key} must be at most "
-                                 f"{MAX_JOINTS_SIGMA:g} frames, got {value:g}")
+                                 f"{MAX_SIGMA:g} frames, got {value:g}")
+            setattr(self, key, value)
         self.fps = float(self.card.get("fps", 60))
 
     def run(self, ori, acc, joints):

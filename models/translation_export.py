@@ -36,7 +36,7 @@ import torch
 
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
 from gaip_mocap.gaip_blender.output_smoothing import check_sigma
-from gaip_mocap.gaip_blender.translation import MAX_JOINTS_SIGMA
+from gaip_mocap.gaip_blender.translation import MAX_SIGMA
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
 from gaip_mocap.gaip_blender.stride_scale import check_strength as stride_strength
@@ -143,9 +143,9 @@ def main(argv=None):
                     help="scale of the planted foot's velocity (default 1)")
     ap.add_argument("--zupt-strength", type=stride_strength, default=0.0, metavar="Z",
                     help="stride scaling strength 0..1 (gaip_blender.stride_scale; default 0: off)")
-    ap.add_argument("--joints-sigma", type=_joints_sigma, default=0.0, metavar="S",
+    ap.add_argument("--joints-sigma", type=_sigma_frames, default=0.0, metavar="S",
                     help="smooth the joints this graph reads by S frames (gaip_blender.translation; default 0: off)")
-    ap.add_argument("--root-sigma", type=_joints_sigma, default=0.0, metavar="S",
+    ap.add_argument("--root-sigma", type=_sigma_frames, default=0.0, metavar="S",
                     help="smooth the offline root by S frames before the foot lock (default 0: off)")
     ap.add_argument("--chosen-by", default=None,
                     help="how foot_weight, stride_gain and zupt_strength were chosen (for the card)")
@@ -208,10 +208,10 @@ def fusion_block(args):
     return block
 
 
-def _joints_sigma(value):
+def _sigma_frames(value):
     sigma = check_sigma(value)
-    if sigma > MAX_JOINTS_SIGMA:
-        raise argparse.ArgumentTypeError(f"at most {MAX_JOINTS_SIGMA:g} frames, got {sigma:g}")
+    if sigma > MAX_SIGMA:
+        raise argparse.ArgumentTypeError(f"at most {MAX_SIGMA:g} frames, got {sigma:g}")
     return sigma
 
 
