@@ -79,7 +79,7 @@ def root_relative_joints(local_rots, offsets=REST_OFFSETS, parents=PARENTS):
     return pos
 
 
-_OFFSETS_T = [tuple(float(x) for x in row) for row in np.asarray(REST_OFFSETS, dtype=np.float64)]
+REST_OFFSET_ROWS = [tuple(float(x) for x in row) for row in np.asarray(REST_OFFSETS, dtype=np.float64)]  # frame_math form
 _PARENT_LIST = [int(p) for p in PARENTS]
 _HAS_CHILD = [j in set(_PARENT_LIST) for j in range(len(PARENTS))]
 
@@ -91,7 +91,7 @@ def _frame_joints(local_rots):
     glob, pos = [rows[0]] + [None] * 23, [(0.0, 0.0, 0.0)] + [None] * 23
     for j in range(1, 24):
         p = _PARENT_LIST[j]
-        pos[j] = fm.add(pos[p], fm.mv(glob[p], _OFFSETS_T[j]))
+        pos[j] = fm.add(pos[p], fm.mv(glob[p], REST_OFFSET_ROWS[j]))
         if _HAS_CHILD[j]:
             glob[j] = fm.mm(glob[p], rows[j])
     return np.array(pos)

@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from . import frame_math as fm
+from .fk import REST_OFFSET_ROWS
 from .skeleton import REST_OFFSETS
 
 LEGS = ((1, 4, 7, 10), (2, 5, 8, 11))  # (hip, knee, ankle, foot) of the left and the right leg
@@ -305,7 +306,7 @@ class StreamLock:
     def step(self, pose_t, trans_t, contact_t):
         """-> the locked pose (24,3,3), the dtype given; `pose_t` itself when no foot is held."""
         rows = np.asarray(pose_t, dtype=np.float64).tolist()
-        pelvis = fm.add(_OFF_T[0], tuple(float(x) for x in np.asarray(trans_t).reshape(3)))
+        pelvis = fm.add(REST_OFFSET_ROWS[0], tuple(float(x) for x in np.asarray(trans_t).reshape(3)))
         chains = [_frame_chain(rows, leg) for leg in (0, 1)]
         targets, active = self.state.step([fm.add(c[1][3], pelvis) for c in chains], contact_t)
         if not active.any():
@@ -318,9 +319,6 @@ class StreamLock:
 
 
 # -- one frame (the live path): _chains and _reach_rows on Python floats ---------------------------------
-_OFF_T = [tuple(float(x) for x in row) for row in _OFF]
-
-
 def _frame_chain(rows, leg):
     """_chains of one leg of one frame; rows: the pose's 24 local rotations as nested lists."""
     hip, knee, ankle, foot = LEGS[leg]
@@ -328,10 +326,10 @@ def _frame_chain(rows, leg):
     gh = fm.mm(g0, rows[hip])
     gk = fm.mm(gh, rows[knee])
     ga = fm.mm(gk, rows[ankle])
-    ph = fm.mv(g0, _OFF_T[hip])
-    pk = fm.add(ph, fm.mv(gh, _OFF_T[knee]))
-    pa = fm.add(pk, fm.mv(gk, _OFF_T[ankle]))
-    pf = fm.add(pa, fm.mv(ga, _OFF_T[foot]))
+    ph = fm.mv(g0, REST_OFFSET_ROWS[hip])
+    pk = fm.add(ph, fm.mv(gh, REST_OFFSET_ROWS[knee]))
+    pa = fm.add(pk, fm.mv(gk, REST_OFFSET_ROWS[ankle]))
+    pf = fm.add(pa, fm.mv(ga, REST_OFFSET_ROWS[foot]))
     return (g0, gh, gk, ga), (ph, pk, pa, pf)
 
 

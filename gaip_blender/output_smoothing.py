@@ -89,11 +89,13 @@ def smooth_take(values, sigma, rotations=("pose",), dtype=np.float32):
             out[name] = x
             continue
         x = np.asarray(x)
-        rot = name in rotations
-        src = np.ascontiguousarray(np.swapaxes(x[..., :2], -1, -2), np.float32) if rot else x  # (..., 2, 3) columns as rows
+        if name not in rotations:
+            out[name] = smooth_along_time(x, sigma, dtype)
+            continue
+        src = np.ascontiguousarray(np.swapaxes(x[..., :2], -1, -2), np.float32)  # (..., 2, 3) columns as rows
         res = np.empty(x.shape, dtype)
         for lo, hi, total in _smoothed_blocks(src, r, w32):
-            res[lo:hi] = columns_to_rotation(total[..., 0, :], total[..., 1, :]) if rot else total
+            res[lo:hi] = columns_to_rotation(total[..., 0, :], total[..., 1, :])
         out[name] = res
     return out
 

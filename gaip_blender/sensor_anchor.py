@@ -166,7 +166,6 @@ def _anchor_long(pose, ori, strength, sigma):
     """anchor() of one take (T, 24, 3, 3) with the matrices' time as their last axis: the same arithmetic as
     _turns, smooth_over_time and axis_angle_to_matrix, on rows of T values (numpy's stacked 3x3 products
     cost about twice as much on a take)."""
-    num = pose.shape[0]
     rows = np.ascontiguousarray(np.moveaxis(pose[:, _CHAIN + _JOINTS], 0, -1), LONG_DTYPE)   # (C + K, 3, 3, T)
     glob = {0: rows[0]}
     for i, j in enumerate(_CHAIN[1:], 1):
@@ -179,14 +178,7 @@ def _anchor_long(pose, ori, strength, sigma):
     if wide.any():
         k, t = np.nonzero(wide)
         turn[k, t] = matrix_to_axis_angle(rel[k, :, :, t])
-    # the correction kernel along time, renormalised at the ends
-    smooth, weight = np.zeros_like(turn), np.zeros(num)
-    for tap, shift in zip(_taps(float(sigma)), range(-RADIUS, RADIUS + 1)):
-        a, b = max(0, -shift), min(num, num - shift)
-        if a < b:
-            smooth[:, a:b] += tap * turn[:, a + shift:b + shift]
-            weight[a:b] += tap
-    v = strength * smooth / weight[:, None]
+    v = strength * np.swapaxes(smooth_over_time(np.swapaxes(turn, 0, 1), sigma), 0, 1)   # (K, T, 3) again
     turn_m = np.empty(own_local.shape)
     for i, row in enumerate(rodrigues_entries(v[..., 0], v[..., 1], v[..., 2])):
         for j, value in enumerate(row):
