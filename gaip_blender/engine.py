@@ -154,7 +154,8 @@ class Engine:
             if tm.zupt_strength and mode == "offline":
                 if keyed is None:
                     keyed = _keyed_joints(pose, graph_joints)
-                trans = stride_scale.take_translation(trans, keyed, contact, ori, acc, self.fps, tm.zupt_strength)
+                trans = stride_scale.take_translation(trans, keyed, contact, ori, acc, self.fps, tm.zupt_strength,
+                                                      tm.zupt_gain, tm.zupt_max_miss)
             if tm.root_sigma and mode == "offline":
                 trans = smooth_along_time(trans, tm.root_sigma, np.float64)
                 if floor:   # the smoothing may take a foot under the floor it was kept above

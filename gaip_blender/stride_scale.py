@@ -13,9 +13,24 @@ feet. Heights and headings stay the fusion's. The translation card's `fusion.zup
 strength (0 or absent: off; translation 1.5.0 ships 0.75, docs/results.md "Stride scaling").
 
 The scaling only lengthens. A real ankle is not still at mid-stance (the foot rolls forward over its
-sole), so the update under-measures a stride by a few per cent (measured on the corpus: 3-7 %). A ratio
-under 1 is therefore no evidence that the take over-travels, while one well over 1 is evidence that it
-under-travels; the ratio is clipped to RATIO_RANGE, which starts at 1.
+sole), so the update under-measures a stride by a few per cent (measured per cycle against the true
+ankle: 5 % on the training walks, 6-11 % on held-out walkers). A ratio under 1 is therefore no evidence
+that the take over-travels, while one well over 1 is evidence that it under-travels; the ratio is
+multiplied by the card's gain (what the update misses, chosen on training and selection walks) and
+clipped to RATIO_RANGE, which starts at 1.
+
+A cycle whose update does not close is left out. The velocity integrated from the first ZUPT point
+misses the second one's by `miss`; with the ankle still at both ends and a constant acceleration bias,
+that miss is the bias times the cycle's length (a few tenths of a m/s at the most for real sensors).
+Where the ankle is not still at a mid-stance (a pivot, a sliding or dragging foot: dance, martial arts),
+the miss is large, and so is the stride's error: measured per cycle, the miss and the stride error
+correlate 0.7-0.9 on clean sensors, and on validation's dance the gate at 0.5 m/s takes the update's
+median stride error from 0.34 to 0.10 m. `max_miss` (m/s, None: no gate) sets where it cuts.
+
+The shank's turn rate at a ZUPT point is a least-squares slope over +-RATE_HALF frames, not a central
+difference: 1 degree of white orientation noise moves a 0.34 m lever by 6 mm a frame, which a central
+difference turns into 0.25 m/s of velocity error at both ends of the cycle and 0.26 m of stride error;
+the slope over +-6 frames takes that to 0.11 m and leaves clean sensors at 0.10 m.
 
 Details (docs/references.md#stride-scaling):
 - a stance is where the contact head says the foot is down, with hysteresis (on above STANCE_ON, off
@@ -53,17 +68,37 @@ MIN_CYCLE_S, MAX_CYCLE_S = 0.5, 2.0
 MIN_TRAVEL_M = 0.5  # metres: a stride, not a step on the spot
 RATIO_RANGE = (1.0, 1.8)  # lengthen only (the update under-measures)
 HORIZON_S = 0.6
+RATE_HALF = 6  # frames either side of a ZUPT point for the shank's turn rate
 SHINS = np.array([(1.0 - SITE_FRACTION) * np.asarray(REST_OFFSETS[j], np.float64) for _, j in LEGS])
+
+
+def _number(value, what, lo, hi):
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a number in {lo:g}..{hi:g}, got {value!r}") from None
+    if not lo <= out <= hi:
+        raise ValueError(f"{what} must be in {lo:g}..{hi:g}, got {out:g}")
+    return out
 
 
 def check_strength(strength):
     """A strength in [0, 1] as a float, else ValueError."""
-    try:
-        value = float(strength)
-    except (TypeError, ValueError):
-        raise ValueError(f"stride scaling strength must be a number in 0..1, got {strength!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise ValueError(f"stride scaling strength must be in 0..1, got {value:g}")
+    return _number(strength, "stride scaling strength", 0.0, 1.0)
+
+
+def check_gain(gain):
+    """A gain in [1, 1.5] as a float (1: the update's stride as measured), else ValueError."""
+    return _number(gain, "stride scaling gain", 1.0, 1.5)
+
+
+def check_max_miss(max_miss):
+    """None (no gate) or a miss in (0, 10] m/s as a float, else ValueError."""
+    if max_miss is None:
+        return None
+    value = _number(max_miss, "stride scaling max_miss (m/s)", 0.0, 10.0)
+    if value == 0.0:
+        raise ValueError("stride scaling max_miss (m/s) must be above 0 (None: no gate)")
     return value
 
 
@@ -91,11 +126,12 @@ def mid_stances(prob):
     return mids
 
 
-def _cycle_ratio(lever, lever_rate, acc, ankle_world, fps):
+def _cycle_ratio(lever, lever_rate, acc, ankle_world, fps, gain=1.0, max_miss=None):
     """Ratio of the ankle's horizontal travel by the sensor (ZUPT) to its travel in the take over one
-    cycle, whose first and last rows are ZUPT points; None when the take's ankle barely moves. lever (n,3)
-    sensor site to ankle, lever_rate (2,3) its time derivative at both ends, acc (n,3) the sensor's free
-    acceleration, ankle_world (2,3) the take's ankle at both ends (root + root-relative joint)."""
+    cycle, whose first and last rows are ZUPT points, times gain; None when the take's ankle barely moves
+    or the update misses by more than max_miss (m/s). lever (n,3) sensor site to ankle, lever_rate (2,3)
+    its time derivative at both ends, acc (n,3) the sensor's free acceleration, ankle_world (2,3) the
+    take's ankle at both ends (root + root-relative joint)."""
     travel = (ankle_world[1] - ankle_world[0])[[0, 2]]
     taken = float(np.hypot(*travel))
     if taken < MIN_TRAVEL_M:
@@ -104,9 +140,11 @@ def _cycle_ratio(lever, lever_rate, acc, ankle_world, fps):
     v[0] = -lever_rate[0]
     v[1:] = -lever_rate[0] + np.cumsum(0.5 * (acc[1:] + acc[:-1]), axis=0) / fps
     miss = v[-1] + lever_rate[1]
+    if max_miss is not None and float(np.sqrt(miss @ miss)) > max_miss:
+        return None
     v -= miss[None] * (np.arange(len(v)) / (len(v) - 1))[:, None]
     ankle = (np.sum(0.5 * (v[1:] + v[:-1]), axis=0) / fps + lever[-1] - lever[0])[[0, 2]]
-    return float(np.clip(np.hypot(*ankle) / taken, *RATIO_RANGE))
+    return float(np.clip(gain * np.hypot(*ankle) / taken, *RATIO_RANGE))
 
 
 def _cycle_ok(t0, t1, fps):
@@ -118,16 +156,22 @@ def levers(shank_ori):
     return np.einsum("tlij,lj->tli", np.asarray(shank_ori, np.float64), SHINS)
 
 
-def _rate(lever, t, fps):
-    """Central difference of lever (T,3) at frame t, one-sided at either end."""
-    lo, hi = max(t - 1, 0), min(t + 1, len(lever) - 1)
-    return (lever[hi] - lever[lo]) * fps / max(hi - lo, 1)
+def _rate(lever, t, fps, half=None):
+    """Time derivative of lever (T,3) at frame t: the least-squares slope over frames t-half .. t+half
+    (RATE_HALF by default), cut at either end of the take."""
+    half = RATE_HALF if half is None else half
+    lo, hi = max(t - half, 0), min(t + half, len(lever) - 1)
+    if hi <= lo:
+        return np.zeros(3)
+    x = np.arange(lo - t, hi - t + 1, dtype=np.float64)
+    x -= x.mean()
+    return (x @ lever[lo:hi + 1]) * fps / (x @ x)
 
 
-def take_cycles(trans, joints, contact, ori, acc, fps):
+def take_cycles(trans, joints, contact, ori, acc, fps, gain=1.0, max_miss=None):
     """(N,2) rows (middle frame, ratio) of every counting cycle of both feet, in a whole take.
     trans (T,3) the fused root, joints (T,24,3) the pose's root-relative joints, contact (T,2),
-    ori (T,6,3,3), acc (T,6,3)."""
+    ori (T,6,3,3), acc (T,6,3); gain and max_miss as in _cycle_ratio."""
     trans = np.asarray(trans, np.float64)
     joints = np.asarray(joints, np.float64)
     lev = levers(np.asarray(ori)[:, [s for s, _ in LEGS]])
@@ -140,7 +184,8 @@ def take_cycles(trans, joints, contact, ori, acc, fps):
             if not _cycle_ok(t0, t1, fps):
                 continue
             rate = np.stack([_rate(lev[:, f], t0, fps), _rate(lev[:, f], t1, fps)])
-            ratio = _cycle_ratio(lev[t0:t1 + 1, f], rate, acc[t0:t1 + 1, sensor], world[[t0, t1]], fps)
+            ratio = _cycle_ratio(lev[t0:t1 + 1, f], rate, acc[t0:t1 + 1, sensor], world[[t0, t1]], fps, gain,
+                                 max_miss)
             if ratio is not None:
                 rows.append((0.5 * (t0 + t1), ratio))
     return np.array(rows, np.float64).reshape(-1, 2)
@@ -157,13 +202,15 @@ def _scaled(trans, factor):
     return out
 
 
-def take_translation(trans, joints, contact, ori, acc, fps, strength):
+def take_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0, max_miss=None):
     """Offline: trans (T,3) with its horizontal travel scaled per frame by the cycles around it; joints
-    (T,24,3) the root-relative joints of the pose that is keyed with it."""
+    (T,24,3) the root-relative joints of the pose that is keyed with it; gain and max_miss as in
+    _cycle_ratio (the card's fusion.zupt_gain and fusion.zupt_max_miss)."""
     strength = check_strength(strength)
+    gain, max_miss = check_gain(gain), check_max_miss(max_miss)
     if not strength or len(trans) < 2:
         return np.asarray(trans, np.float64)
-    cycles = take_cycles(trans, joints, contact, ori, acc, fps)
+    cycles = take_cycles(trans, joints, contact, ori, acc, fps, gain, max_miss)
     if not len(cycles):
         return np.asarray(trans, np.float64)
     frames = np.arange(len(trans))

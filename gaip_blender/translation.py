@@ -5,7 +5,8 @@ A pose card names its translation graph with `"translation": {"onnx_file": "tran
 path relative to the card's folder). A card without that key has no translation: takes bake in place
 (`find_translation` returns None and a note saying so). The translation card's own `fusion` block holds
 the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, `stride_gain`, 1 when absent, and
-`zupt_strength`, gaip_blender.stride_scale's strength, 0 (off) when absent), and `joints_sigma`: the Gaussian,
+`zupt_strength`, gaip_blender.stride_scale's strength, 0 (off) when absent, with its `zupt_gain`, 1 when absent,
+and `zupt_max_miss`, m/s, no gate when absent), and `joints_sigma`: the Gaussian,
 in frames, that the pose graph's joints are smoothed with along time before they reach this graph (0 or
 absent: as they are). The network learnt its contacts from joints solved from clean sensors; under real
 sensor noise the pose graph's joints jitter from frame to frame, and the contact head, which reads their
@@ -26,6 +27,8 @@ from .errors import ModelError
 from .model_card import default_card_path, verify_model
 from .output_smoothing import check_sigma, smooth_along_time
 from .root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
+from .stride_scale import check_gain as check_zupt_gain
+from .stride_scale import check_max_miss as check_zupt_max_miss
 from .stride_scale import check_strength as check_zupt_strength
 
 CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32", (None, None, 6, 3)),
@@ -55,10 +58,12 @@ class TranslationModel:
         if not 0.5 <= self.stride_gain <= 2.0:
             raise ModelError(f"translation card of {self.path}: fusion.stride_gain must be within 0.5 .. 2, "
                              f"got {self.stride_gain}")
-        try:
-            self.zupt_strength = check_zupt_strength(fusion.get("zupt_strength", 0.0))
-        except ValueError as err:
-            raise ModelError(f"translation card of {self.path}: fusion.zupt_strength: {err}") from None
+        for key, check, default in (("zupt_strength", check_zupt_strength, 0.0), ("zupt_gain", check_zupt_gain, 1.0),
+                                    ("zupt_max_miss", check_zupt_max_miss, None)):
+            try:
+                setattr(self, key, check(fusion.get(key, default)))
+            except ValueError as err:
+                raise ModelError(f"translation card of {self.path}: fusion.{key}: {err}") from None
         for key in ("joints_sigma", "root_sigma"):   # frames; 0 when absent
             try:
                 value = check_sigma(fusion.get(key, 0.0))

@@ -3,7 +3,7 @@
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
            [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
            [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH] [--zupt-strength Z]
-           [--joints-sigma S] [--root-sigma S]
+           [--joints-sigma S] [--root-sigma S] [--zupt-gain K] [--zupt-max-miss M]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
 translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
@@ -19,7 +19,9 @@ fusion and fresh metrics, the training record carried over. --foot-weight and --
 card's fusion block (choose them with python -m
 models.translation_fusion; the metrics are then scored with them, as a bake runs: output smoothing and the
 foot lock at the engine's defaults). --zupt-strength goes into it as zupt_strength (gaip_blender.stride_scale;
-left out when 0, which is also what a card without it means). --joints-sigma likewise goes in as joints_sigma:
+left out when 0, which is also what a card without it means), with --zupt-gain as zupt_gain (the factor on the
+update's measured stride; left out when 1) and --zupt-max-miss as zupt_max_miss (m/s: cycles whose update misses by
+more are not used; left out when not given: no gate). --joints-sigma likewise goes in as joints_sigma:
 the Gaussian (frames) the engine smooths the pose graph's joints with before this graph reads them
 (gaip_blender.translation; left out when 0). --root-sigma goes in as root_sigma: the Gaussian (frames) an
 offline solve smooths the fused root with before the foot lock (gaip_blender.engine; left out when 0).
@@ -39,6 +41,8 @@ from gaip_mocap.gaip_blender.output_smoothing import check_sigma
 from gaip_mocap.gaip_blender.translation import MAX_SIGMA
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
+from gaip_mocap.gaip_blender.stride_scale import check_gain as stride_gain_check
+from gaip_mocap.gaip_blender.stride_scale import check_max_miss as stride_max_miss
 from gaip_mocap.gaip_blender.stride_scale import check_strength as stride_strength
 
 from .export import OPSET, trained_on
@@ -143,6 +147,11 @@ def main(argv=None):
                     help="scale of the planted foot's velocity (default 1)")
     ap.add_argument("--zupt-strength", type=stride_strength, default=0.0, metavar="Z",
                     help="stride scaling strength 0..1 (gaip_blender.stride_scale; default 0: off)")
+    ap.add_argument("--zupt-gain", type=_checked(stride_gain_check), default=1.0, metavar="K",
+                    help="with --zupt-strength: the factor on the stride the update measures, 1..1.5 (default 1)")
+    ap.add_argument("--zupt-max-miss", type=_checked(stride_max_miss), default=None, metavar="M",
+                    help="with --zupt-strength: leave out cycles whose update misses by more than M m/s "
+                         "(default: no gate)")
     ap.add_argument("--joints-sigma", type=_sigma_frames, default=0.0, metavar="S",
                     help="smooth the joints this graph reads by S frames (gaip_blender.translation; default 0: off)")
     ap.add_argument("--root-sigma", type=_sigma_frames, default=0.0, metavar="S",
@@ -199,6 +208,10 @@ def fusion_block(args):
         block["chosen_with_anchor"] = args.fusion_anchor
     if args.zupt_strength:
         block["zupt_strength"] = args.zupt_strength
+        if getattr(args, "zupt_gain", 1.0) != 1.0:
+            block["zupt_gain"] = args.zupt_gain
+        if getattr(args, "zupt_max_miss", None) is not None:
+            block["zupt_max_miss"] = args.zupt_max_miss
     if args.joints_sigma:
         block["joints_sigma"] = args.joints_sigma
         block["joints_sigma_chosen_by"] = JOINTS_SIGMA_CHOSEN_BY
@@ -206,6 +219,16 @@ def fusion_block(args):
         block["root_sigma"] = args.root_sigma
         block["root_sigma_chosen_by"] = ROOT_SIGMA_CHOSEN_BY
     return block
+
+
+def _checked(check):
+    """An argparse type from a ValueError-raising check."""
+    def parse(value):
+        try:
+            return check(value)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+    return parse
 
 
 def _sigma_frames(value):

@@ -85,6 +85,65 @@ def test_the_scaling_only_lengthens():
     assert np.allclose(ss.take_translation(trans, joints, contact, ori, acc, FPS, 1.0), trans)
 
 
+def test_the_gain_multiplies_the_measured_stride():
+    trans, joints, contact, ori, acc, _ = synthetic_walk(under=0.9)
+    plain = ss.take_cycles(trans, joints, contact, ori, acc, FPS)
+    more = ss.take_cycles(trans, joints, contact, ori, acc, FPS, gain=1.1)
+    np.testing.assert_allclose(plain[:, 1], 1 / 0.9, rtol=0.02)
+    np.testing.assert_allclose(more[:, 1], 1.1 * plain[:, 1])
+    over = synthetic_walk(under=1.05)                              # measured 1/1.05: the gain lifts it over 1
+    np.testing.assert_allclose(ss.take_cycles(*over[:5], FPS, gain=1.1)[:, 1], 1.1 / 1.05, rtol=0.02)
+    with pytest.raises(ValueError, match="gain"):
+        ss.take_translation(trans, joints, contact, ori, acc, FPS, 1.0, gain=0.5)
+
+
+def _slide(acc, foot, at, size=2.0, frames=15):
+    """acc with the foot's sensor pushed forward for `frames` frames from frame `at`: what a foot that is not
+    still at the next mid-stance (a slide, a pivot) looks like to the update, which then no longer closes."""
+    sensor = ss.LEGS[foot][0]
+    out = acc.copy()
+    out[at:at + frames, sensor, 2] += size
+    return out
+
+
+def test_a_cycle_whose_update_does_not_close_is_left_out():
+    """A push of 2 m/s^2 for a quarter second inside one cycle leaves the update 0.5 m/s short at its end: the
+    gate drops that cycle (and only that one) and the ratios left are the clean ones."""
+    trans, joints, contact, ori, acc, _ = synthetic_walk()
+    mids = ss.mid_stances(contact[:, 0])
+    bad = _slide(acc, 0, mids[2] + 10)
+    clean = ss.take_cycles(trans, joints, contact, ori, acc, FPS, max_miss=0.3)
+    kept = ss.take_cycles(trans, joints, contact, ori, bad, FPS, max_miss=0.3)
+    loose = ss.take_cycles(trans, joints, contact, ori, bad, FPS)
+    assert len(loose) == len(clean) and len(kept) == len(clean) - 1
+    assert np.abs(loose[:, 1] - 1 / 0.8).max() > 0.05                  # ungated, the push bends one ratio
+    np.testing.assert_allclose(kept[:, 1], 1 / 0.8, rtol=0.02)
+    with pytest.raises(ValueError, match="max_miss"):
+        ss.check_max_miss(0.0)
+
+
+def test_the_turn_rate_stands_orientation_noise():
+    """1 degree of white noise on the shank sensors' orientation: central differences at the ZUPT points turn it
+    into stride error, the slope over +-RATE_HALF frames does not."""
+    trans, joints, contact, ori, acc, _ = synthetic_walk(frames=900)
+    rng = np.random.default_rng(3)
+    noisy = ori.copy()
+    for sensor, _ in ss.LEGS:
+        noisy[:, sensor] = axis_angle_to_matrix(rng.normal(0, np.radians(1.0), (len(ori), 3))) @ ori[:, sensor]
+
+    def spread(half):
+        real = ss.RATE_HALF
+        ss.RATE_HALF = half
+        try:
+            r = ss.take_cycles(trans, joints, contact, noisy, acc, FPS)[:, 1]
+        finally:
+            ss.RATE_HALF = real
+        return np.abs(r - 1 / 0.8).mean()
+
+    assert ss.RATE_HALF > 1
+    assert spread(ss.RATE_HALF) < 0.5 * spread(1) and spread(ss.RATE_HALF) < 0.03
+
+
 def test_steps_shorter_than_a_stride_do_not_count(monkeypatch):
     trans, joints, contact, ori, acc, _ = synthetic_walk()
     assert len(ss.take_cycles(trans, joints, contact, ori, acc, FPS)) >= 8
@@ -142,7 +201,9 @@ def test_the_engine_scales_the_offline_root_before_the_lock_and_leaves_online_al
         e.translation.root_sigma = 0.0
     base = plain.solve(ori, acc)
     sol = scaled.solve(ori, acc)
-    want = ss.take_translation(base.trans, root_relative_joints(base.pose), base.contact, ori, acc, plain.fps, 1.0)
+    tm = scaled.translation
+    want = ss.take_translation(base.trans, root_relative_joints(base.pose), base.contact, ori, acc, plain.fps, 1.0,
+                               tm.zupt_gain, tm.zupt_max_miss)
     assert np.abs(want - base.trans).max() > 0.01                 # the walk has cycles: the root moves on
     np.testing.assert_allclose(sol.trans, want, atol=1e-9)
     np.testing.assert_allclose(sol.pose, foot_lock.lock_take(base.pose, want, base.contact), atol=1e-6)
@@ -151,8 +212,10 @@ def test_the_engine_scales_the_offline_root_before_the_lock_and_leaves_online_al
     assert np.array_equal(on_plain.trans, on_scaled.trans)
 
 
-@pytest.mark.parametrize("value", [1.5, -1, "strong"])
-def test_a_bad_card_strength_is_refused(tmp_path, value):
+@pytest.mark.parametrize("key,value", [("zupt_strength", 1.5), ("zupt_strength", -1), ("zupt_strength", "strong"),
+                                       ("zupt_gain", 0.9), ("zupt_gain", 2.0), ("zupt_gain", "x"),
+                                       ("zupt_max_miss", 0), ("zupt_max_miss", -0.5), ("zupt_max_miss", "wide")])
+def test_a_bad_card_setting_is_refused(tmp_path, key, value):
     import json
     import shutil
 
@@ -164,7 +227,25 @@ def test_a_bad_card_strength_is_refused(tmp_path, value):
         shutil.copyfile(SHIPPED.parent / name, folder / name)
     card = folder / "translation.json"
     data = json.loads(card.read_text())
-    data["fusion"]["zupt_strength"] = value
+    data["fusion"][key] = value
     card.write_text(json.dumps(data))
-    with pytest.raises(ModelError, match="zupt_strength"):
+    with pytest.raises(ModelError, match=key):
         TranslationModel(folder / "translation.onnx")
+
+
+def test_a_card_without_gain_or_gate_measures_as_before(tmp_path):
+    import json
+    import shutil
+
+    from gaip_mocap.gaip_blender.translation import TranslationModel
+    folder = tmp_path / "m"
+    folder.mkdir()
+    for name in ("translation.onnx", "translation.json"):
+        shutil.copyfile(SHIPPED.parent / name, folder / name)
+    card = folder / "translation.json"
+    data = json.loads(card.read_text())
+    data["fusion"].pop("zupt_gain", None)
+    data["fusion"].pop("zupt_max_miss", None)
+    card.write_text(json.dumps(data))
+    model = TranslationModel(folder / "translation.onnx")
+    assert model.zupt_gain == 1.0 and model.zupt_max_miss is None

@@ -57,7 +57,7 @@ def test_a_grid_of_zupt_strengths_is_keyed_by_triples_and_runs_the_stride_scalin
     real = stride_scale.take_translation
     monkeypatch.setattr(TF, "predict", lambda net, c: (np.ones((len(c["joints"]), 2), np.float32),
                                                        np.zeros((len(c["joints"]), 3))))
-    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: calls.append(a[-1]) or real(*a))
+    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: calls.append(a[6]) or real(*a))
     res = TF.grid(None, clips, [1.0], zupts=[0.0, 0.5])
     assert set(res) == {(1.0, 1.0, 0.0), (1.0, 1.0, 0.5)} and calls == [0.0, 0.5]
     assert TF.choose({(1.0, 1.0, 0.5): res[(1.0, 1.0, 0.5)]}, -1e9) == (1.0, 1.0, 0.0)   # none passes: plain
@@ -69,7 +69,7 @@ def test_the_guard_keeps_out_a_strength_that_pushes_other_motion_around(tiny_pai
     clips = synthetic_clips(2, 150, 6)
     seen = []
     real = stride_scale.take_translation
-    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: seen.append(a[-1]) or real(*a))
+    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: seen.append(a[6]) or real(*a))
     keys = [(1.0, 1.0, 0.0), (1.0, 1.0, 1.0)]
     rises = TF.guard_rises(engine, {"val": clips}, keys)
     assert set(rises) == set(keys) and rises[(1.0, 1.0, 0.0)]["val"] == (0.0, 0.0)
