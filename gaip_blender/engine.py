@@ -31,11 +31,15 @@ window), and gaip_blender.root_motion fuses its contacts and velocity into `Solu
 `trans` is None and `translation_note` says why. With a root translation the foot lock (gaip_blender.foot_lock,
 `foot_lock`, on by default) then keeps each foot the contact head puts on the ground where it landed, by
 IK of hip and knee; it decides from the present and the past only, so a take and the live stream lock alike.
-Offline, before the lock, when the translation card sets `fusion.zupt_strength`, gaip_blender.stride_scale
-scales the root's horizontal travel to the strides the shank sensors measure (online it is left out: see
-that module); then, when it sets `fusion.root_sigma`, the root is smoothed along time by that Gaussian
-(output_smoothing.smooth_along_time, in float64; the foot lock after it keeps the planted feet on their
-spots). Live, the root would need frames that have not arrived, so online solves keep it as fused.
+Before the lock, when the translation card sets `fusion.zupt_strength`, an offline solve scales the root's
+horizontal travel to the strides the shank sensors measure (gaip_blender.stride_scale); when the card also
+sets `fusion.zupt_online`, an online solve and the live stream do it from the cycles already over
+(gaip_blender.stride_stream, frame by frame). When the card sets `fusion.level_strength`,
+gaip_blender.step_level then takes the small height steps between footsteps out of the root (offline from
+whole stances, online and live from the stances already known). Then, offline, when the card sets `fusion.root_sigma`, the root
+is smoothed along time by that Gaussian (output_smoothing.smooth_along_time, in float64; the foot lock
+after it keeps the planted feet on their spots). Live, the smoothing would need frames that have not
+arrived, so online solves keep the root unsmoothed.
 """
 from dataclasses import dataclass
 
@@ -44,7 +48,7 @@ import numpy as np
 from . import foot_lock as fl
 from . import online_protocol as op
 from . import sensor_anchor
-from . import stride_scale
+from . import step_level, stride_scale, stride_stream
 from .online_blend import StreamBlend, TakeBlend
 from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_along_time, smooth_take
 from . import root_motion
@@ -151,11 +155,22 @@ class Engine:
                 keyed = _keyed_joints(pose, graph_joints)
                 trans = root_motion.planted(trans, contact, keyed, graph_joints, tm.low, tm.high, tm.foot_weight,
                                             floor)
-            if tm.zupt_strength and mode == "offline":
+            if tm.zupt_strength and (mode == "offline" or tm.zupt_online):
                 if keyed is None:
                     keyed = _keyed_joints(pose, graph_joints)
-                trans = stride_scale.take_translation(trans, keyed, contact, ori, acc, self.fps, tm.zupt_strength,
-                                                      tm.zupt_gain, tm.zupt_max_miss)
+                if mode == "offline":
+                    trans = stride_scale.take_translation(trans, keyed, contact, ori, acc, self.fps, tm.zupt_strength,
+                                                          tm.zupt_gain, tm.zupt_max_miss, tm.zupt_horizon_s)
+                else:
+                    trans = stride_stream.online_translation(trans, keyed, contact, ori, acc, self.fps,
+                                                             tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss)
+            if tm.level_strength:
+                if keyed is None:
+                    keyed = _keyed_joints(pose, graph_joints)
+                level = step_level.take_translation if mode == "offline" else step_level.online_translation
+                trans = level(trans, keyed, contact, tm.level_strength, tm.level_max_step_m, tm.high)
+                if floor:   # leveling may lower a foot under the floor it was kept above
+                    trans[:, 1] = np.maximum(trans[:, 1], root_motion.floor_height(keyed))
             if tm.root_sigma and mode == "offline":
                 trans = smooth_along_time(trans, tm.root_sigma, np.float64)
                 if floor:   # the smoothing may take a foot under the floor it was kept above
@@ -287,6 +302,10 @@ class OnlineStream:
         self.blend = StreamBlend() if engine.online_blend else None
         self.smooth = StreamSmooth(engine.smooth) if engine.smooth else None
         self.lock = fl.StreamLock() if tm is not None and engine.foot_lock else None
+        self.stride = None if tm is None or not (tm.zupt_strength and tm.zupt_online) else \
+            stride_stream.StrideStream(engine.fps, tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss)
+        self.level = None if tm is None or not tm.level_strength else \
+            step_level.LevelStream(tm.level_strength, tm.level_max_step_m, tm.high)
         w = op.WINDOW
         self._ori = np.zeros((1, 2 * w, 6, 3, 3), np.float32)
         self._acc = np.zeros((1, 2 * w, 6, 3), np.float32)
@@ -341,6 +360,14 @@ class OnlineStream:
                 tm = self.translation
                 trans = root_motion.planted(trans, self.last_contact, self.last_joints, root_joints, tm.low,
                                             tm.high, tm.foot_weight, self.tracker.floor)
+            if self.stride is not None:   # as Engine.solve online: from the cycles already over
+                legs = stride_stream._LEG_SENSORS
+                trans = self.stride.step(trans, self.last_joints, self.last_contact, ori[0, op.OUTPUT_INDEX, legs],
+                                         acc[0, op.OUTPUT_INDEX, legs])
+            if self.level is not None:    # as Engine.solve online
+                trans = self.level.step(trans, self.last_joints, self.last_contact)
+                if self.tracker.floor:
+                    trans[1] = max(trans[1], float(root_motion.floor_height(self.last_joints[None])[0]))
             self.last_trans = trans
             locked = pose_t if self.lock is None else self.lock.step(pose_t, trans, self.last_contact)
             if locked is not pose_t:
@@ -397,4 +424,8 @@ class OnlineStream:
             self.tracker.reset()
         if self.lock is not None:
             self.lock.reset()
+        if self.stride is not None:
+            self.stride.reset()
+        if self.level is not None:
+            self.level.reset()
         return out

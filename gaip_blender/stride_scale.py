@@ -10,7 +10,8 @@ far the ankle moved. Its horizontal length over the horizontal travel of the sam
 has it (the fused root plus the pose's ankle, in the world) is the cycle's ratio. The root's horizontal
 velocity is then scaled by 1 + strength * (ratio - 1), with the median ratio of the nearby cycles of both
 feet. Heights and headings stay the fusion's. The translation card's `fusion.zupt_strength` sets the
-strength (0 or absent: off; translation 1.5.0 ships 0.75, docs/results.md "Stride scaling").
+strength (0 or absent: off; translation 1.7.0 and 1.8.0 ship 1 with the gate below, docs/results.md
+"Stride scaling, gated").
 
 The scaling only lengthens. A real ankle is not still at mid-stance (the foot rolls forward over its
 sole), so the update under-measures a stride by a few per cent (measured per cycle against the true
@@ -24,8 +25,9 @@ misses the second one's by `miss`; with the ankle still at both ends and a const
 that miss is the bias times the cycle's length (a few tenths of a m/s at the most for real sensors).
 Where the ankle is not still at a mid-stance (a pivot, a sliding or dragging foot: dance, martial arts),
 the miss is large, and so is the stride's error: measured per cycle, the miss and the stride error
-correlate 0.7-0.9 on clean sensors, and on validation's dance the gate at 0.5 m/s takes the update's
-median stride error from 0.34 to 0.10 m. `max_miss` (m/s, None: no gate) sets where it cuts.
+correlate 0.6-0.9 on clean sensors, and on validation (dance, playground) the gate at 0.5 m/s keeps 85 of
+158 cycles and takes the update's median stride error from 0.16 to 0.08 m (the take's own: 0.22).
+`max_miss` (m/s, None: no gate) sets where it cuts.
 
 The shank's turn rate at a ZUPT point is a least-squares slope over +-RATE_HALF frames, not a central
 difference: 1 degree of white orientation noise moves a 0.34 m lever by 6 mm a frame, which a central
@@ -43,12 +45,13 @@ Details (docs/references.md#stride-scaling):
 - a cycle counts when it lasts MIN_CYCLE_S to MAX_CYCLE_S and the take's ankle moves at least
   MIN_TRAVEL_M in it: a walking stride. Shorter steps (dancing, stepping on the spot) are where the
   scaling pushed roots that should stay (chosen on validation and HDM05 bd, docs/results.md).
-- the ratio at a frame is the median over the cycles whose middle is within HORIZON_S of it; with no
-  cycle near, 1 (the fusion's own travel).
-- offline only: a cycle is known half a stance after it ends, so online the scale could only come from
-  the strides before; measured that way (a causal tracker, frames scaled by the cycles already known) it
-  did not help on the data the setting was chosen on, so a live stream and a take solved online keep the
-  fusion's travel, and the re-solve after a take gets the scaling.
+- the ratio at a frame is the median over the cycles whose middle is within the horizon of it (HORIZON_S
+  unless the card sets `fusion.zupt_horizon_s`); with no cycle near, 1 (the fusion's own travel). The gate
+  leaves gaps between the cycles it keeps, and a horizon of a few seconds bridges them (docs/results.md).
+- this module scales a whole take, from the cycles before and after each frame (offline solves, the
+  re-solve after a live take). A cycle is known only once its second stance has ended, so online solves
+  and the live stream scale from the cycles already over (gaip_blender.stride_stream, when the card sets
+  `fusion.zupt_online`).
 
 The root's start and its heights are untouched, and the foot lock runs after it; a strength of 0 returns
 the trans it was given. Where the lever arm comes from: the sensor sits on the upper shin, SITE_FRACTION
@@ -90,6 +93,14 @@ def check_strength(strength):
 def check_gain(gain):
     """A gain in [1, 1.5] as a float (1: the update's stride as measured), else ValueError."""
     return _number(gain, "stride scaling gain", 1.0, 1.5)
+
+
+def check_horizon(horizon_s):
+    """A horizon in (0, 30] s as a float (how far from a frame the cycles it scales by may lie), else ValueError."""
+    value = _number(horizon_s, "stride scaling horizon (s)", 0.0, 30.0)
+    if value == 0.0:
+        raise ValueError("stride scaling horizon (s) must be above 0")
+    return value
 
 
 def check_max_miss(max_miss):
@@ -202,12 +213,13 @@ def _scaled(trans, factor):
     return out
 
 
-def take_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0, max_miss=None):
-    """Offline: trans (T,3) with its horizontal travel scaled per frame by the cycles around it; joints
-    (T,24,3) the root-relative joints of the pose that is keyed with it; gain and max_miss as in
-    _cycle_ratio (the card's fusion.zupt_gain and fusion.zupt_max_miss)."""
+def take_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0, max_miss=None, horizon_s=HORIZON_S):
+    """Offline: trans (T,3) with its horizontal travel scaled per frame by the cycles whose middle lies within
+    horizon_s of it (the card's fusion.zupt_horizon_s); joints (T,24,3) the root-relative joints of the pose
+    that is keyed with it; gain and max_miss as in _cycle_ratio (the card's fusion.zupt_gain and
+    fusion.zupt_max_miss)."""
     strength = check_strength(strength)
-    gain, max_miss = check_gain(gain), check_max_miss(max_miss)
+    gain, max_miss, horizon_s = check_gain(gain), check_max_miss(max_miss), check_horizon(horizon_s)
     if not strength or len(trans) < 2:
         return np.asarray(trans, np.float64)
     cycles = take_cycles(trans, joints, contact, ori, acc, fps, gain, max_miss)
@@ -216,8 +228,8 @@ def take_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0, 
     frames = np.arange(len(trans))
     order = np.argsort(cycles[:, 0])
     mids, ratios = cycles[order, 0], cycles[order, 1]
-    lo = np.searchsorted(mids, frames - HORIZON_S * fps, side="left")
-    hi = np.searchsorted(mids, frames + HORIZON_S * fps, side="right")
+    lo = np.searchsorted(mids, frames - horizon_s * fps, side="left")
+    hi = np.searchsorted(mids, frames + horizon_s * fps, side="right")
     spans, where = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
     medians = np.array([np.median(ratios[a:b]) if b > a else 1.0 for a, b in spans])
     ratio = medians[where.reshape(-1)]

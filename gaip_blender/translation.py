@@ -6,9 +6,13 @@ path relative to the card's folder). A card without that key has no translation:
 (`find_translation` returns None and a note saying so). The translation card's own `fusion` block holds
 the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, `stride_gain`, 1 when absent, and
 `zupt_strength`, gaip_blender.stride_scale's strength, 0 (off) when absent, with its `zupt_gain`, 1 when absent,
-and `zupt_max_miss`, m/s, no gate when absent), and `joints_sigma`: the Gaussian,
-in frames, that the pose graph's joints are smoothed with along time before they reach this graph (0 or
-absent: as they are). The network learnt its contacts from joints solved from clean sensors; under real
+`zupt_max_miss`, m/s, no gate when absent, `zupt_horizon_s`, how far from a frame the cycles it is scaled
+by may lie offline, stride_scale.HORIZON_S when absent, and `zupt_online`, whether online solves and the live stream
+scale too, from the cycles already known, gaip_blender.stride_stream; false when absent), `level_strength`,
+gaip_blender.step_level's strength, 0 (off) when absent, with its `level_max_step_m`, LEVEL_MAX_STEP_M when
+absent, and
+`joints_sigma`: the Gaussian, in frames, that the pose graph's joints are smoothed with along time before
+they reach this graph (0 or absent: as they are). The network learnt its contacts from joints solved from clean sensors; under real
 sensor noise the pose graph's joints jitter from frame to frame, and the contact head, which reads their
 velocities, loses the ground (docs/results.md, "Contacts under sensor noise"). `root_sigma`: the Gaussian,
 in frames, that an offline solve smooths the fused root with before the foot lock (0 or absent: off;
@@ -27,7 +31,11 @@ from .errors import ModelError
 from .model_card import default_card_path, verify_model
 from .output_smoothing import check_sigma, smooth_along_time
 from .root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
+from .step_level import check_max_step as check_level_max_step
+from .step_level import check_strength as check_level_strength
+from .stride_scale import HORIZON_S as ZUPT_HORIZON_S
 from .stride_scale import check_gain as check_zupt_gain
+from .stride_scale import check_horizon as check_zupt_horizon
 from .stride_scale import check_max_miss as check_zupt_max_miss
 from .stride_scale import check_strength as check_zupt_strength
 
@@ -36,6 +44,7 @@ CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32",
 CONTRACT_OUTPUTS = {"contact": ("float32", (None, None, 2)), "velocity": ("float32", (None, None, 3))}
 CONTRACT = (CONTRACT_INPUTS, CONTRACT_OUTPUTS, tuple(CONTRACT_OUTPUTS))
 CARD_KEY = "translation"
+LEVEL_MAX_STEP_M = 0.1  # m: step_level's max_step when a card sets a strength without one
 MAX_SIGMA = 5.0  # frames (joints_sigma, root_sigma): past 5/3 the taps are cut at the online window's future
 NO_TRANSLATION = "has no translation model: takes are baked in place (the root stays at its rest position)"
 NO_JOINTS = "has no joints output, which the translation model needs: takes are baked in place"
@@ -59,11 +68,19 @@ class TranslationModel:
             raise ModelError(f"translation card of {self.path}: fusion.stride_gain must be within 0.5 .. 2, "
                              f"got {self.stride_gain}")
         for key, check, default in (("zupt_strength", check_zupt_strength, 0.0), ("zupt_gain", check_zupt_gain, 1.0),
-                                    ("zupt_max_miss", check_zupt_max_miss, None)):
+                                    ("zupt_max_miss", check_zupt_max_miss, None),
+                                    ("zupt_horizon_s", check_zupt_horizon, ZUPT_HORIZON_S),
+                                    ("level_strength", check_level_strength, 0.0),
+                                    ("level_max_step_m", check_level_max_step, LEVEL_MAX_STEP_M)):
             try:
                 setattr(self, key, check(fusion.get(key, default)))
             except ValueError as err:
                 raise ModelError(f"translation card of {self.path}: fusion.{key}: {err}") from None
+        online = fusion.get("zupt_online", False)
+        if not isinstance(online, bool):
+            raise ModelError(f"translation card of {self.path}: fusion.zupt_online must be true or false, "
+                             f"got {online!r}")
+        self.zupt_online = online
         for key in ("joints_sigma", "root_sigma"):   # frames; 0 when absent
             try:
                 value = check_sigma(fusion.get(key, 0.0))

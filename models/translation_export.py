@@ -3,7 +3,8 @@
     python -m models.translation_export --checkpoint runs/translation/best.pt [--out models/translation.onnx]
            [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
            [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH] [--zupt-strength Z]
-           [--joints-sigma S] [--root-sigma S] [--zupt-gain K] [--zupt-max-miss M]
+           [--joints-sigma S] [--root-sigma S] [--zupt-gain K] [--zupt-max-miss M] [--zupt-online]
+           [--zupt-horizon S]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
 translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
@@ -21,7 +22,9 @@ models.translation_fusion; the metrics are then scored with them, as a bake runs
 foot lock at the engine's defaults). --zupt-strength goes into it as zupt_strength (gaip_blender.stride_scale;
 left out when 0, which is also what a card without it means), with --zupt-gain as zupt_gain (the factor on the
 update's measured stride; left out when 1) and --zupt-max-miss as zupt_max_miss (m/s: cycles whose update misses by
-more are not used; left out when not given: no gate). --joints-sigma likewise goes in as joints_sigma:
+more are not used; left out when not given: no gate) and --zupt-horizon as zupt_horizon_s (s: how far from a
+frame the cycles it is scaled by may lie, offline; left out when not given: stride_scale.HORIZON_S); --zupt-online sets zupt_online: online solves and the
+live stream scale too, from the cycles already known (gaip_blender.stride_stream). --joints-sigma likewise goes in as joints_sigma:
 the Gaussian (frames) the engine smooths the pose graph's joints with before this graph reads them
 (gaip_blender.translation; left out when 0). --root-sigma goes in as root_sigma: the Gaussian (frames) an
 offline solve smooths the fused root with before the foot lock (gaip_blender.engine; left out when 0).
@@ -42,6 +45,7 @@ from gaip_mocap.gaip_blender.translation import MAX_SIGMA
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
 from gaip_mocap.gaip_blender.stride_scale import check_gain as stride_gain_check
+from gaip_mocap.gaip_blender.stride_scale import check_horizon as stride_horizon
 from gaip_mocap.gaip_blender.stride_scale import check_max_miss as stride_max_miss
 from gaip_mocap.gaip_blender.stride_scale import check_strength as stride_strength
 
@@ -65,6 +69,11 @@ JOINTS_SIGMA_CHOSEN_BY = ("python -m gaip_mocap.devtools.contact_sweep (val and 
                           "well as it did on clean sensors without smoothing)")
 
 
+ZUPT_ONLINE_CHOSEN_BY = ("python -m gaip_mocap.devtools.stride_online_sweep --horizons 0.5,0.6,0.75,1,1.25 (online "
+                         "solves of the walking/running clips of the training split and HDM05 bd, equal weight per "
+                         "split; the other motion of val and HDM05 bd as guards): the horizon "
+                         "(stride_stream.CAUSAL_HORIZON_S, 0.75 s) with the lowest walks' drift whose guards' drift "
+                         "and foot skating rise by at most 0.5 over no online scaling")
 ROOT_SIGMA_CHOSEN_BY = ("python -m gaip_mocap.devtools.root_sweep --sigmas 0,1,1.5,2,3 (val and HDM05 bd, "
                         "clean sensors: the largest sigma at which the offline root's acceleration RMS stays at or "
                         "above the ground truth's: as smooth as the real motion, not smoother)")
@@ -152,6 +161,11 @@ def main(argv=None):
     ap.add_argument("--zupt-max-miss", type=_checked(stride_max_miss), default=None, metavar="M",
                     help="with --zupt-strength: leave out cycles whose update misses by more than M m/s "
                          "(default: no gate)")
+    ap.add_argument("--zupt-horizon", type=_checked(stride_horizon), default=None, metavar="S",
+                    help="with --zupt-strength: the offline scaling uses the cycles within S seconds of a frame "
+                         "(default: gaip_blender.stride_scale.HORIZON_S)")
+    ap.add_argument("--zupt-online", action="store_true",
+                    help="with --zupt-strength: scale online solves and the live stream too (gaip_blender.stride_stream)")
     ap.add_argument("--joints-sigma", type=_sigma_frames, default=0.0, metavar="S",
                     help="smooth the joints this graph reads by S frames (gaip_blender.translation; default 0: off)")
     ap.add_argument("--root-sigma", type=_sigma_frames, default=0.0, metavar="S",
@@ -212,6 +226,11 @@ def fusion_block(args):
             block["zupt_gain"] = args.zupt_gain
         if getattr(args, "zupt_max_miss", None) is not None:
             block["zupt_max_miss"] = args.zupt_max_miss
+        if getattr(args, "zupt_horizon", None) is not None:
+            block["zupt_horizon_s"] = args.zupt_horizon
+        if getattr(args, "zupt_online", False):
+            block["zupt_online"] = True
+            block["zupt_online_chosen_by"] = ZUPT_ONLINE_CHOSEN_BY
     if args.joints_sigma:
         block["joints_sigma"] = args.joints_sigma
         block["joints_sigma_chosen_by"] = JOINTS_SIGMA_CHOSEN_BY

@@ -7,6 +7,7 @@
            [--foot-lock] [--max-angle-cost DEG] [--gains 1,1.04,1.08] [--anchor STRENGTH]
            [--zupt 0,0.5,1] [--guard val,crosslab_select] [--max-guard-rise 0.5]
            [--zupt-gains 1,1.04,1.08] [--zupt-max-miss none,0.5] [--select crosslab_select] [--skate-ceiling 0]
+           [--zupt-horizons 0.6,1,3]
 
 On the walking and running clips of the training split (never the held-out, validation or cross-lab
 ones, which the figures are reported on), for each foot_weight: drift and foot skating of the fused
@@ -36,7 +37,10 @@ models.translation_export as --foot-weight, --stride-gain, --zupt-strength, --zu
 minimises: the mean drift of each split's walks, the training split's included, with equal weight per split
 (a few selection clips against hundreds of training ones would otherwise count for nothing). --skate-ceiling
 lets a guard split's foot skating rise by more than --max-guard-rise while it stays at or under that many cm/s
-(0: the feet slide no more than the mocap's own feet do); its drift bound stays.
+(0: the feet slide no more than the mocap's own feet do); its drift bound stays. --zupt-horizons adds the
+stride scaling's offline horizon (s: how far from a frame the cycles it is scaled by may lie; stride_scale's
+HORIZON_S otherwise) to the grid; every key is then a 6-tuple ending in it, passed to
+models.translation_export as --zupt-horizon.
 """
 import argparse
 import sys
@@ -67,10 +71,12 @@ def onnx_predictor(model):
     return run
 
 
-def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,), zupt_gains=None, max_misses=None):
+def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,), zupt_gains=None, max_misses=None,
+         horizons=None):
     """{weight: aggregate metrics} of the fused trajectories of prepared clips ({(weight, gain): ...} when
     more than one gain, {(weight, gain, zupt_strength): ...} when more than one zupt strength,
-    {(weight, gain, zupt_strength, zupt_gain, zupt_max_miss): ...} when zupt_gains or max_misses is given); with lock
+    {(weight, gain, zupt_strength, zupt_gain, zupt_max_miss): ...} when zupt_gains or max_misses is given, and
+    with zupt_horizon_s after them when horizons is given); with lock
     (clips prepared with keep_pose) the feet are the foot lock's and
     "angle_cost_deg" joins the metrics. net: a TranslationNet, or a callable clip -> (contact, velocity)
     (onnx_predictor)."""
@@ -80,14 +86,15 @@ def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,), 
     unlocked = [float(global_angle_errors(c["pose"], c["true_pose"]).mean()) if lock else None for c in clips]
     out = {}
     long_keys = zupt_gains is not None or max_misses is not None
+    six = horizons is not None
     zupt_gains, max_misses = list(zupt_gains or [1.0]), list(max_misses or [None])
-    for w, g, z, k, m in [(w, g, z, k, m) for w in weights for g in gains for z in zupts
-                          for k in zupt_gains for m in max_misses]:
+    for w, g, z, k, m, h in [(w, g, z, k, m, h) for w in weights for g in gains for z in zupts
+                             for k in zupt_gains for m in max_misses for h in (horizons or [stride_scale.HORIZON_S])]:
         rows = []
         for (c, contact, v), base in zip(preds, unlocked):
             fused = c.get("fuse_joints", c["joints"])   # the anchored pose's, when the clips were anchored
             trans = root_motion.take_translation(contact, v, fused, fps, foot_weight=w, stride_gain=g)
-            trans = stride_scale.take_translation(trans, fused, contact, c["ori"], c["acc"], fps, z, k, m)
+            trans = stride_scale.take_translation(trans, fused, contact, c["ori"], c["acc"], fps, z, k, m, h)
             if not lock:
                 rows.append(TM.sequence_metrics(trans, fused, c["true_joints"], fps))
                 continue
@@ -95,38 +102,40 @@ def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,), 
             row = TM.sequence_metrics(trans, root_relative_joints(locked), c["true_joints"], fps)
             row["angle_cost_deg"] = float(global_angle_errors(locked, c["true_pose"]).mean()) - base
             rows.append(row)
-        key = (w, g, z, k, m) if long_keys else (w, g, z) if len(zupts) > 1 else w if len(gains) == 1 else (w, g)
+        key = (w, g, z, k, m, h) if six else (w, g, z, k, m) if long_keys else (w, g, z) if len(zupts) > 1 \
+            else w if len(gains) == 1 else (w, g)
         out[key] = TM.aggregate(rows, TM.KEYS + (("angle_cost_deg",) if lock else ()))
     return out
 
 
 def _full(key):
-    """(weight, gain, zupt_strength, zupt_gain, zupt_max_miss) of a triple or a 5-tuple key."""
-    return tuple(key) + (1.0, None)[len(key) - 3:]
+    """(weight, gain, zupt_strength, zupt_gain, zupt_max_miss, zupt_horizon_s) of a triple, 5- or 6-tuple key."""
+    return tuple(key) + (1.0, None, stride_scale.HORIZON_S)[len(key) - 3:]
 
 
 def guard_rises(engine, clips_by_split, keys, absolute=None):
-    """{key: {split: (drift rise, skate rise)}} for (weight, gain, zupt_strength[, zupt_gain, zupt_max_miss])
+    """{key: {split: (drift rise, skate rise)}} for (weight, gain, zupt_strength[, zupt_gain, zupt_max_miss[, horizon]])
     keys: the mean drift (%) and foot skating (cm/s) of the clips, solved offline by engine with that fusion,
     minus the same with zupt 0. absolute: a dict that gets {key: {split: (drift, skate)}}, the means themselves."""
     tm = engine.translation
     means = {}
-    plain = {(w, g, 0.0, 1.0, None) for w, g, *_ in keys}
-    for w, g, z, k, miss in {_full(key) for key in keys} | plain:
+    plain = {(w, g, 0.0, 1.0, None, stride_scale.HORIZON_S) for w, g, *_ in keys}
+    for w, g, z, k, miss, h in {_full(key) for key in keys} | plain:
         tm.foot_weight, tm.stride_gain, tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss = w, g, z, k, miss
+        tm.zupt_horizon_s = h
         for split, clips in clips_by_split.items():
             rows = []
             for c in clips:
                 sol = engine.solve(c["ori"], c["acc"])
                 m = TM.sequence_metrics(sol.trans, sol.joints, c["joints"], engine.fps)
                 rows.append([np.nan if m[k] is None else m[k] for k in ("drift_pct", "foot_skate_cm_s")])
-            means[(w, g, z, k, miss, split)] = _finite_means(np.array(rows, np.float64).reshape(-1, 2))
+            means[(w, g, z, k, miss, h, split)] = _finite_means(np.array(rows, np.float64).reshape(-1, 2))
     if absolute is not None:
         absolute.update({key: {sp: tuple(float(x) for x in means[_full(key) + (sp,)]) for sp in clips_by_split}
                          for key in keys})
     # a figure no clip of a split has (no window travels far enough for a drift) rises by nothing
     return {key: {sp: tuple(float(x) for x in np.nan_to_num(means[_full(key) + (sp,)]
-                                                             - means[_full(key)[:2] + (0.0, 1.0, None, sp)]))
+                                                             - means[_full(key)[:2] + (0.0, 1.0, None, stride_scale.HORIZON_S, sp)]))
                   for sp in clips_by_split} for key in keys}
 
 
@@ -160,7 +169,7 @@ def choose(results, max_skate, max_angle_cost=None, rises=None, max_rise=None, o
     if ok:
         return min(ok, key=lambda w: results[w]["drift_pct"]["mean"] if objective is None else objective[w])
     first = next(iter(results))   # none passes: TransPose's plain fusion
-    return (1.0, 1.0, 0.0, 1.0, None)[:len(first)] if isinstance(first, tuple) else 1.0
+    return (1.0, 1.0, 0.0, 1.0, None, stride_scale.HORIZON_S)[:len(first)] if isinstance(first, tuple) else 1.0
 
 
 def _line(w, a):
@@ -170,6 +179,8 @@ def _line(w, a):
         name += f" zupt_strength {w[2]:.2f}"
     if isinstance(w, tuple) and len(w) > 3:
         name += f" zupt_gain {w[3]:.2f} zupt_max_miss {'none' if w[4] is None else format(w[4], 'g')}"
+    if isinstance(w, tuple) and len(w) > 5:
+        name += f" zupt_horizon_s {w[5]:g}"
     return name + ": " + ", ".join(f"{k} {a[k]['mean']:.2f}" for k in keys)
 
 
@@ -206,8 +217,11 @@ def main(argv=None):
                     help="also minimise the drift of these splits' walking and running clips (equal weight per split)")
     ap.add_argument("--skate-ceiling", type=float, default=None, metavar="CM_S",
                     help="with --guard: a guard split's skating may rise past --max-guard-rise while it stays <= this")
+    ap.add_argument("--zupt-horizons", default=None,
+                    help="stride scaling horizons in s to try (gaip_blender.stride_scale; keys become 6-tuples)")
     args = ap.parse_args(argv)
-    if args.guard and not (args.onnx and ("," in args.zupt or args.zupt_gains or args.zupt_max_miss)):
+    if args.guard and not (args.onnx and ("," in args.zupt or args.zupt_gains or args.zupt_max_miss
+                                          or args.zupt_horizons)):
         ap.error("--guard needs --onnx (the engine runs the graph) and more than one stride scaling setting")
     torch.set_num_threads(2)
     if args.checkpoint:
@@ -225,16 +239,18 @@ def main(argv=None):
     zupt_gains = None if args.zupt_gains is None else [stride_scale.check_gain(k) for k in args.zupt_gains.split(",")]
     max_misses = None if args.zupt_max_miss is None else [
         None if m.strip().lower() == "none" else stride_scale.check_max_miss(m) for m in args.zupt_max_miss.split(",")]
-    results = grid(net, clips, weights, lock=lock, gains=gains, zupts=zupts, zupt_gains=zupt_gains,
-                   max_misses=max_misses)
+    horizons = None if args.zupt_horizons is None else [
+        stride_scale.check_horizon(h) for h in args.zupt_horizons.split(",")]
+    scaling = dict(lock=lock, gains=gains, zupts=zupts, zupt_gains=zupt_gains, max_misses=max_misses,
+                   horizons=horizons)
+    results = grid(net, clips, weights, **scaling)
     objective, selected = None, {}
     if args.select:
         from .translation_eval import split_clips
         for sp in args.select.split(","):
             walks = [prepare(c, engine, lock, args.anchor) for c in split_clips(args.cache, sp)
                      if not c.get("mirrored") and activity_of(c.get("file", "")) in LOCOMOTION]
-            selected[sp] = grid(net, walks, weights, lock=lock, gains=gains, zupts=zupts, zupt_gains=zupt_gains,
-                                max_misses=max_misses)
+            selected[sp] = grid(net, walks, weights, **scaling)
         objective = {key: float(np.mean([results[key]["drift_pct"]["mean"]]
                                         + [sel[key]["drift_pct"]["mean"] for sel in selected.values()]))
                      for key in results}
@@ -257,6 +273,8 @@ def main(argv=None):
         chosen += f", zupt_strength {best[2]:g}"
     if isinstance(best, tuple) and len(best) > 3:
         chosen += f", zupt_gain {best[3]:g}, zupt_max_miss {'none' if best[4] is None else format(best[4], 'g')}"
+    if isinstance(best, tuple) and len(best) > 5:
+        chosen += f", zupt_horizon_s {best[5]:g}"
     print(f"{len(clips)} training walking/running clips; chosen {chosen} (lowest drift with foot "
           f"skating <= {args.max_skate:g} cm/s" + (f" after the foot lock, angle cost <= {args.max_angle_cost:g} deg"
                                                    if lock else "")
@@ -268,8 +286,7 @@ def main(argv=None):
         held = [prepare(c, engine, lock, args.anchor) for c in read_cache(args.cache, "train")
                 if is_holdout(c) and not c.get("mirrored") and activity_of(c.get("file", "")) in LOCOMOTION]
         print(f"held-out walking/running ({len(held)} clips; not part of the choice):")
-        for w, a in grid(net, held, weights, lock=lock, gains=gains, zupts=zupts, zupt_gains=zupt_gains,
-                         max_misses=max_misses).items():
+        for w, a in grid(net, held, weights, **scaling).items():
             print("  " + _line(w, a))
     return 0
 

@@ -29,7 +29,9 @@ online_smoothed_p99_ms, online_unsmoothed_p50_ms, online_unsmoothed_p99_ms. The 
 (gaip_blender.foot_lock, on with translation) likewise: online_locked_p50_ms, online_locked_p99_ms,
 online_unlocked_p50_ms, online_unlocked_p99_ms. Sensor anchoring (gaip_blender.sensor_anchor, on by
 default) likewise: online_anchored_p50_ms, online_anchored_p99_ms, online_unanchored_p50_ms,
-online_unanchored_p99_ms.
+online_unanchored_p99_ms. Online stride scaling (gaip_blender.stride_stream, when the translation card sets
+fusion.zupt_online) likewise, against the same translation model with it off: online_stride_p50_ms,
+online_stride_p99_ms, online_unstrided_p50_ms, online_unstrided_p99_ms.
 """
 import json
 import tempfile
@@ -195,6 +197,14 @@ def setting_share(engine, frames, **setting):
     return tuple(float(np.percentile(lat[i], q) * ms) for i in (0, 1) for q in (50, 99))
 
 
+def _without_online_stride(tm):
+    """The same translation model (its session shared) with the online stride scaling off."""
+    import copy
+    off = copy.copy(tm)
+    off.zupt_online = False
+    return off
+
+
 def bench_online(engine, graph, frames, ref_frames):
     import torch
     from gaip_mocap.gaip_blender import online_protocol as op
@@ -300,6 +310,8 @@ def run(args):
         locked = setting_share(engine, 300 if quick else 3000, foot_lock=False) \
             if engine.translation is not None and engine.foot_lock else None
         anchored = setting_share(engine, 300 if quick else 3000, anchor=0.0) if engine.anchor else None
+        strided = setting_share(engine, 300 if quick else 3000, translation=_without_online_stride(engine.translation)) \
+            if engine.translation is not None and engine.translation.zupt_online else None
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
         bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
@@ -321,6 +333,10 @@ def run(args):
     if anchored is not None:
         for key, v in zip(("online_anchored_p50_ms", "online_anchored_p99_ms", "online_unanchored_p50_ms",
                            "online_unanchored_p99_ms"), anchored):
+            res[key] = v
+    if strided is not None:
+        for key, v in zip(("online_stride_p50_ms", "online_stride_p99_ms", "online_unstrided_p50_ms",
+                           "online_unstrided_p99_ms"), strided):
             res[key] = v
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
@@ -344,6 +360,9 @@ def run(args):
     if anchored is not None:
         print(f"{'   sensor anchoring, pushed in turn':<34} p50 {anchored[0]:.2f} / p99 {anchored[1]:.2f} ms anchored "
               f"(strength {engine.anchor:g}), p50 {anchored[2]:.2f} / p99 {anchored[3]:.2f} ms without")
+    if strided is not None:
+        print(f"{'   online stride scaling, in turn':<34} p50 {strided[0]:.2f} / p99 {strided[1]:.2f} ms scaled, "
+              f"p50 {strided[2]:.2f} / p99 {strided[3]:.2f} ms without")
     if tr_fps is None:
         print(f"   (no translation model: {engine.translation_note})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))

@@ -77,6 +77,22 @@ def test_the_root_is_stretched_to_the_path_the_feet_walked(strength):
     assert np.abs(out[:, 0]).max() == 0                          # no sideways travel made up
 
 
+def test_a_longer_horizon_bridges_a_span_without_cycles():
+    """No stance from frame 200 to 400 (no cycle there): the frames in the middle of that span are further
+    than HORIZON_S from every cycle and keep the fused steps; a 3 s horizon reaches the cycles either side."""
+    trans, joints, contact, ori, acc, true_z = synthetic_walk(frames=600)
+    contact[200:400] = 0.0
+    mids = ss.take_cycles(trans, joints, contact, ori, acc, FPS)[:, 0]
+    gap = slice(290, 310)
+    assert np.abs(mids[:, None] - np.arange(290, 310)).min() > ss.HORIZON_S * FPS
+    near = ss.take_translation(trans, joints, contact, ori, acc, FPS, 1.0)
+    far = ss.take_translation(trans, joints, contact, ori, acc, FPS, 1.0, horizon_s=3.0)
+    np.testing.assert_allclose(np.diff(near[gap, 2]), np.diff(trans[gap, 2]))
+    np.testing.assert_allclose(np.diff(far[gap, 2]), np.diff(true_z[gap]), rtol=0.03)
+    with pytest.raises(ValueError, match="horizon"):
+        ss.take_translation(trans, joints, contact, ori, acc, FPS, 1.0, horizon_s=0)
+
+
 def test_the_scaling_only_lengthens():
     """The update under-measures real strides, so a take that travels further than it says is not shortened."""
     trans, joints, contact, ori, acc, _ = synthetic_walk(under=1.25)
@@ -189,7 +205,7 @@ def _walk():
 def test_the_engine_scales_the_offline_root_before_the_lock_and_leaves_online_alone():
     """On the walking fixture with the shipped pair: a card strength makes the offline root the fusion's
     root through take_translation (with the keyed pose's joints), the foot lock then plants that root;
-    online solves do not change."""
+    online solves do not change unless the card sets zupt_online (test_stride_stream)."""
     from gaip_mocap.gaip_blender import foot_lock
     from gaip_mocap.gaip_blender.engine import Engine
     from gaip_mocap.gaip_blender.fk import root_relative_joints
@@ -203,18 +219,21 @@ def test_the_engine_scales_the_offline_root_before_the_lock_and_leaves_online_al
     sol = scaled.solve(ori, acc)
     tm = scaled.translation
     want = ss.take_translation(base.trans, root_relative_joints(base.pose), base.contact, ori, acc, plain.fps, 1.0,
-                               tm.zupt_gain, tm.zupt_max_miss)
+                               tm.zupt_gain, tm.zupt_max_miss, tm.zupt_horizon_s)
     assert np.abs(want - base.trans).max() > 0.01                 # the walk has cycles: the root moves on
     np.testing.assert_allclose(sol.trans, want, atol=1e-9)
     np.testing.assert_allclose(sol.pose, foot_lock.lock_take(base.pose, want, base.contact), atol=1e-6)
     plain.foot_lock = True
+    scaled.translation.zupt_online = False
     on_plain, on_scaled = plain.solve(ori, acc, mode="online"), scaled.solve(ori, acc, mode="online")
     assert np.array_equal(on_plain.trans, on_scaled.trans)
 
 
 @pytest.mark.parametrize("key,value", [("zupt_strength", 1.5), ("zupt_strength", -1), ("zupt_strength", "strong"),
                                        ("zupt_gain", 0.9), ("zupt_gain", 2.0), ("zupt_gain", "x"),
-                                       ("zupt_max_miss", 0), ("zupt_max_miss", -0.5), ("zupt_max_miss", "wide")])
+                                       ("zupt_max_miss", 0), ("zupt_max_miss", -0.5), ("zupt_max_miss", "wide"),
+                                       ("zupt_horizon_s", 0), ("zupt_horizon_s", -1), ("zupt_horizon_s", 31),
+                                       ("zupt_horizon_s", "long")])
 def test_a_bad_card_setting_is_refused(tmp_path, key, value):
     import json
     import shutil
@@ -246,6 +265,7 @@ def test_a_card_without_gain_or_gate_measures_as_before(tmp_path):
     data = json.loads(card.read_text())
     data["fusion"].pop("zupt_gain", None)
     data["fusion"].pop("zupt_max_miss", None)
+    data["fusion"].pop("zupt_horizon_s", None)
     card.write_text(json.dumps(data))
     model = TranslationModel(folder / "translation.onnx")
-    assert model.zupt_gain == 1.0 and model.zupt_max_miss is None
+    assert model.zupt_gain == 1.0 and model.zupt_max_miss is None and model.zupt_horizon_s == ss.HORIZON_S

@@ -63,6 +63,21 @@ def test_a_grid_of_zupt_strengths_is_keyed_by_triples_and_runs_the_stride_scalin
     assert TF.choose({(1.0, 1.0, 0.5): res[(1.0, 1.0, 0.5)]}, -1e9) == (1.0, 1.0, 0.0)   # none passes: plain
 
 
+def test_a_grid_of_horizons_is_keyed_by_six_tuples_and_reaches_the_stride_scaling(tiny_model, monkeypatch):  # noqa: F811
+    from gaip_mocap.gaip_blender import stride_scale
+    engine = Engine(tiny_model[0], translation=False)
+    clips = [prepare(c, engine) for c in synthetic_clips(1, 180, 4)]
+    calls = []
+    real = stride_scale.take_translation
+    monkeypatch.setattr(TF, "predict", lambda net, c: (np.ones((len(c["joints"]), 2), np.float32),
+                                                       np.zeros((len(c["joints"]), 3))))
+    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: calls.append(a[9]) or real(*a))
+    res = TF.grid(None, clips, [1.0], zupts=[1.0], horizons=[0.6, 3.0])
+    assert set(res) == {(1.0, 1.0, 1.0, 1.0, None, 0.6), (1.0, 1.0, 1.0, 1.0, None, 3.0)} and calls == [0.6, 3.0]
+    assert TF._full((1.0, 1.0, 0.5)) == (1.0, 1.0, 0.5, 1.0, None, stride_scale.HORIZON_S)
+    assert TF.choose({k: res[k] for k in list(res)[:1]}, -1e9) == (1.0, 1.0, 0.0, 1.0, None, stride_scale.HORIZON_S)
+
+
 def test_the_guard_keeps_out_a_strength_that_pushes_other_motion_around(tiny_pair, monkeypatch):  # noqa: F811
     from gaip_mocap.gaip_blender import stride_scale
     engine = Engine(*tiny_pair[:2])

@@ -1,0 +1,146 @@
+"""Step leveling: the ground stays where it was from one footstep to the next, unless it clearly rose (numpy).
+
+With a foot planted, the fusion (gaip_blender.root_motion) holds that foot still in the world, heights
+included. A new footstep is therefore planted at whatever height the pose's legs give it as it takes over,
+and the pose's error in that height carries into every later step. On walkers the pose model never saw,
+the root sank by 12.5 cm over the HDM05 report walks (2-3 s each, on every clip) and rose by 9 cm over the
+held-out CMU walks (3.4 s): about 2 cm a step, and most of what kept their drift over 10 % of the path
+(docs/results.md, "Step leveling").
+
+A stance here is a run of at least MIN_FRAMES frames on which the supporting foot (the more likely one, as
+the fusion picks it) has a contact probability of at least the fusion's `high`: the frames on which the
+fusion holds that foot fully still. Its height is the supporting foot joint's world height (root +
+root-relative foot). When a stance's height differs from the stance before by less than `max_step`
+metres, the root's height from that stance on is lowered by `strength` times the difference; a larger
+step (a stair, a box, a kerb) is kept as the pose has it. A strength of 0 returns the trans it was given.
+
+- offline (`take_translation`): a stance's height is its median, and the correction ramps in over the
+  RAMP frames before the stance starts (the swing and the double support before it);
+- online and live (`LevelStream`, `online_translation`): a stance is known on its MIN_FRAMES-th frame,
+  its height is the one on that frame, and the correction ramps in over the RAMP frames after it.
+
+Either way the root's height moves by at most |difference| / RAMP a frame, and horizontal travel is
+untouched. The foot lock after it keeps planted feet on their spots by bending the legs.
+"""
+import numpy as np
+
+from .root_motion import DEFAULT_HIGH, FOOT_JOINTS
+
+MIN_FRAMES = 3   # frames of full contact that make a stance
+RAMP = 6         # frames over which a correction comes in
+MAX_STEP_LIMIT = 1.0  # m: the largest max_step a card may set
+
+
+def check_strength(strength):
+    """A strength in [0, 1] as a float, else ValueError."""
+    return _number(strength, "step leveling strength", 0.0, 1.0)
+
+
+def check_max_step(max_step):
+    """A step in (0, MAX_STEP_LIMIT] m as a float, else ValueError."""
+    value = _number(max_step, "step leveling max_step (m)", 0.0, MAX_STEP_LIMIT)
+    if value == 0.0:
+        raise ValueError("step leveling max_step (m) must be above 0")
+    return value
+
+
+def _number(value, what, lo, hi):
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a number in {lo:g}..{hi:g}, got {value!r}") from None
+    if not lo <= out <= hi:
+        raise ValueError(f"{what} must be in {lo:g}..{hi:g}, got {out:g}")
+    return out
+
+
+def _support(contact):
+    """(T,) supporting foot (1 where the right is more likely, as the fusion) and (T,) its probability."""
+    contact = np.asarray(contact, np.float64).reshape(-1, 2)
+    side = (contact[:, 1] > contact[:, 0]).astype(int)
+    return side, contact[np.arange(len(side)), side]
+
+
+def stances(contact, high=DEFAULT_HIGH):
+    """[(start, stop, foot)] of the take's stances (frames start .. stop-1, foot 0 left / 1 right)."""
+    side, prob = _support(contact)
+    full = prob >= high
+    out, t, num = [], 0, len(side)
+    while t < num:
+        if not full[t]:
+            t += 1
+            continue
+        start = t
+        while t < num and full[t] and side[t] == side[start]:
+            t += 1
+        if t - start >= MIN_FRAMES:
+            out.append((start, t, int(side[start])))
+    return out
+
+
+def take_translation(trans, joints, contact, strength, max_step, high=DEFAULT_HIGH):
+    """Offline: trans (T,3) with each stance's small height step to the one before taken out of the root's
+    height; joints (T,24,3) the root-relative joints of the pose keyed with it, contact (T,2)."""
+    strength, max_step = check_strength(strength), check_max_step(max_step)
+    trans = np.array(trans, np.float64)
+    if not strength or len(trans) < 2:
+        return trans
+    feet = np.asarray(joints, np.float64)[:, list(FOOT_JOINTS), 1]
+    offset = np.zeros(len(trans))
+    before = None        # (height, stop) of the stance before
+    for start, stop, foot in stances(contact, high):
+        height = float(np.median(trans[start:stop, 1] + feet[start:stop, foot]))
+        if before is not None and abs(height - before[0]) < max_step:
+            first = max(before[1], start - RAMP)
+            ramp = np.ones(len(trans) - first)
+            ramp[:start - first] = np.arange(1, start - first + 1) / (start - first + 1)
+            offset[first:] -= strength * (height - before[0]) * ramp
+        before = (height, stop)
+    trans[:, 1] += offset
+    return trans
+
+
+class LevelStream:
+    """step(trans (3,), joints (24,3), contact (2,)) -> the leveled trans (3,), one frame at a time."""
+
+    def __init__(self, strength, max_step, high=DEFAULT_HIGH):
+        self.strength, self.max_step = check_strength(strength), check_max_step(max_step)
+        self.high = float(high)
+        self.reset()
+
+    def reset(self):
+        self.offset = 0.0
+        self._ramps = []      # [frames left, per-frame change] of the corrections coming in
+        self._run = None      # [foot, frames] of the full-contact run going on
+        self._before = None   # height of the last stance known
+
+    def step(self, trans, joints, contact):
+        left, right = (float(c) for c in np.asarray(contact).reshape(2))
+        foot = 1 if right > left else 0
+        if (right if foot else left) >= self.high:
+            if self._run is None or self._run[0] != foot:
+                self._run = [foot, 0]
+            self._run[1] += 1
+            if self._run[1] == MIN_FRAMES:    # a stance is known: its height against the one before
+                height = float(trans[1]) + float(np.asarray(joints)[FOOT_JOINTS[foot], 1])
+                if self._before is not None and abs(height - self._before) < self.max_step and self.strength:
+                    self._ramps.append([RAMP, -self.strength * (height - self._before) / RAMP])
+                self._before = height
+        else:
+            self._run = None
+        for ramp in self._ramps:
+            self.offset += ramp[1]
+            ramp[0] -= 1
+        self._ramps = [r for r in self._ramps if r[0] > 0]
+        out = np.array(trans, np.float64)
+        out[1] += self.offset
+        return out
+
+
+def online_translation(trans, joints, contact, strength, max_step, high=DEFAULT_HIGH):
+    """A take's trans (T,3) leveled as the live stream levels it (LevelStream over every frame)."""
+    trans = np.asarray(trans, np.float64)
+    if not check_strength(strength) or len(trans) < 2:
+        return trans
+    stream = LevelStream(strength, max_step, high)
+    return np.array([stream.step(trans[t], joints[t], contact[t]) for t in range(len(trans))])
