@@ -3,7 +3,7 @@ fusion.level_strength and fusion.level_max_step_m were chosen with.
 
     python -m gaip_mocap.devtools.level_sweep [--model models/gaip.onnx] [--cache cache/corpus_dm]
            [--strengths 0.5,0.75,1] [--max-steps 0.05,0.1,0.15] [--select train,crosslab_select]
-           [--guard val,crosslab_select] [--max-rise 0.5] [--max-angle-cost 0.3]
+           [--guard val,crosslab_select] [--max-rise 0.5] [--max-angle-rise 0.1]
            [--report holdout,crosslab_report]
 
 Every clip (mirrored copies left out) is solved as a bake solves it, offline and online, with the
@@ -13,9 +13,10 @@ walking and running clips of each --select split (the training split without its
 each --report split, the mean drift and foot skating (cm/s) of the other motion of each --guard split,
 and, offline, the foot lock's angle cost on the first --select split's walks (mean global joint angle
 error of the locked pose minus the unlocked one, degrees). The choice, on the offline figures: the lowest
-mean drift over the --select splits (equal weight per split) among the settings whose angle cost is at most
---max-angle-cost and whose guard drift rises at most --max-rise over no leveling, its guard skating too
-unless it stays at or under 0 cm/s (stride_online_sweep.choose); none: off. The --report splits choose
+mean drift over the --select splits (equal weight per split) among the settings whose angle cost rises at
+most --max-angle-rise over no leveling (a third of translation_fusion's 0.3 deg budget for the whole lock)
+and whose guard drift rises at most --max-rise, its guard skating too unless it stays at or under 0 cm/s
+(stride_online_sweep.choose); none: off. The --report splits choose
 nothing.
 """
 import argparse
@@ -23,7 +24,7 @@ import sys
 
 import numpy as np
 
-from .stride_online_sweep import choose
+from .stride_online_sweep import choose, clip_groups
 
 
 def figures(engine, clips, mode, locked_cost=False):
@@ -50,10 +51,7 @@ def figures(engine, clips, mode, locked_cost=False):
 
 def main(argv=None):
     from gaip_mocap.gaip_blender.engine import Engine
-    from gaip_mocap.mocap_data.activity import LOCOMOTION, activity_of
     from gaip_mocap.mocap_data.metrics import global_angle_errors
-    from gaip_mocap.models.translation_data import is_holdout
-    from gaip_mocap.models.translation_eval import split_clips
     ap = argparse.ArgumentParser(prog="python -m gaip_mocap.devtools.level_sweep", description=__doc__.split("\n")[0])
     ap.add_argument("--model", default="models/gaip.onnx")
     ap.add_argument("--cache", default="cache/corpus_dm")
@@ -62,7 +60,7 @@ def main(argv=None):
     ap.add_argument("--select", default="train,crosslab_select")
     ap.add_argument("--guard", default="val,crosslab_select")
     ap.add_argument("--max-rise", type=float, default=0.5)
-    ap.add_argument("--max-angle-cost", type=float, default=0.3)
+    ap.add_argument("--max-angle-rise", type=float, default=0.1)
     ap.add_argument("--report", default="holdout,crosslab_report")
     args = ap.parse_args(argv)
     engine = Engine(args.model, threads=1)
@@ -71,14 +69,7 @@ def main(argv=None):
     if tm is None:
         raise SystemExit(f"{args.model}: no translation model")
 
-    def clips(split, walking):
-        out = [c for c in split_clips(args.cache, split) if not c.get("mirrored")
-               and (activity_of(c.get("file", "")) in LOCOMOTION) == walking]
-        return [c for c in out if not is_holdout(c)] if split == "train" else out
-
-    select = {sp: clips(sp, True) for sp in args.select.split(",")}
-    report = {sp: clips(sp, True) for sp in args.report.split(",")}
-    guard = {sp: clips(sp, False) for sp in args.guard.split(",")}
+    select, report, guard = clip_groups(args.cache, args.select, args.report, args.guard)
     first = next(iter(select.values()))
     for clip in first:   # the unlocked pose's angle error does not depend on the leveling
         unlocked_engine.translation.level_strength = 0.0
@@ -89,7 +80,7 @@ def main(argv=None):
           + " | lock angle cost | " + " | ".join(f"{sp} other drift / skate" for sp in guard) + " | "
           + " | ".join(f"{sp} walks drift / height (report)" for sp in report) + " |")
     print("|---" * (3 + len(select) + len(guard) + len(report)) + "|")
-    rows = []
+    rows, base_cost = [], None
     for setting in settings:
         tm.level_strength, tm.level_max_step_m = (0.0, tm.level_max_step_m) if setting is None else setting
         for mode in ("offline", "online"):
@@ -98,7 +89,8 @@ def main(argv=None):
             rep = {sp: figures(engine, c, mode) for sp, c in report.items()}
             cost = sel[next(iter(sel))][3]
             if mode == "offline":
-                ok = setting is None or not cost > args.max_angle_cost
+                base_cost = cost if setting is None else base_cost
+                ok = setting is None or not cost - base_cost > args.max_angle_rise
                 rows.append((setting, {sp: v[0] for sp, v in sel.items()},
                              grd if ok else {sp: (np.inf, np.inf) for sp in grd}))
             name = "off" if setting is None else f"{setting[0]:g}, {setting[1]:g} m"

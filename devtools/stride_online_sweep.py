@@ -34,6 +34,22 @@ def mean_figures(engine, clips):
     return tuple(float(rows[ok[:, i], i].mean()) if ok[:, i].any() else float("nan") for i in range(2))
 
 
+def clip_groups(cache, select, report, guard):
+    """({split: walking/running clips} of select and report, {split: the other clips} of guard): mirrored
+    copies left out, and the training split's held-out clips."""
+    from gaip_mocap.mocap_data.activity import LOCOMOTION, activity_of
+    from gaip_mocap.models.translation_data import is_holdout
+    from gaip_mocap.models.translation_eval import split_clips
+
+    def clips(split, walking):
+        out = [c for c in split_clips(cache, split) if not c.get("mirrored")
+               and (activity_of(c.get("file", "")) in LOCOMOTION) == walking]
+        return [c for c in out if not is_holdout(c)] if split == "train" else out
+
+    return ({sp: clips(sp, True) for sp in select.split(",")}, {sp: clips(sp, True) for sp in report.split(",")},
+            {sp: clips(sp, False) for sp in guard.split(",")})
+
+
 def choose(rows, max_rise):
     """rows: [(horizon or None for off, {select split: drift}, {guard split: (drift, skate)})], off first ->
     the chosen horizon (None: off)."""
@@ -51,9 +67,6 @@ def choose(rows, max_rise):
 def main(argv=None):
     from gaip_mocap.gaip_blender import stride_stream
     from gaip_mocap.gaip_blender.engine import Engine
-    from gaip_mocap.mocap_data.activity import LOCOMOTION, activity_of
-    from gaip_mocap.models.translation_data import is_holdout
-    from gaip_mocap.models.translation_eval import split_clips
     ap = argparse.ArgumentParser(prog="python -m gaip_mocap.devtools.stride_online_sweep",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--model", default="models/gaip.onnx")
@@ -69,14 +82,7 @@ def main(argv=None):
     if tm is None or not tm.zupt_strength:
         raise SystemExit(f"{args.model}: its translation card sets no stride scaling (fusion.zupt_strength)")
 
-    def clips(split, walking):
-        out = [c for c in split_clips(args.cache, split) if not c.get("mirrored")
-               and (activity_of(c.get("file", "")) in LOCOMOTION) == walking]
-        return [c for c in out if not is_holdout(c)] if split == "train" else out
-
-    select = {sp: clips(sp, True) for sp in args.select.split(",")}
-    report = {sp: clips(sp, True) for sp in args.report.split(",")}
-    guard = {sp: clips(sp, False) for sp in args.guard.split(",")}
+    select, report, guard = clip_groups(args.cache, args.select, args.report, args.guard)
     print("| online scaling | " + " | ".join(f"{sp} walks drift" for sp in select) + " | "
           + " | ".join(f"{sp} other drift / skate" for sp in guard) + " | "
           + " | ".join(f"{sp} walks drift (report)" for sp in report) + " |")

@@ -24,6 +24,7 @@ untouched. The foot lock after it keeps planted feet on their spots by bending t
 """
 import numpy as np
 
+from .bounded import number_in, positive_up_to
 from .root_motion import DEFAULT_HIGH, FOOT_JOINTS
 
 MIN_FRAMES = 3   # frames of full contact that make a stance
@@ -33,25 +34,12 @@ MAX_STEP_LIMIT = 1.0  # m: the largest max_step a card may set
 
 def check_strength(strength):
     """A strength in [0, 1] as a float, else ValueError."""
-    return _number(strength, "step leveling strength", 0.0, 1.0)
+    return number_in(strength, "step leveling strength", 0.0, 1.0)
 
 
 def check_max_step(max_step):
     """A step in (0, MAX_STEP_LIMIT] m as a float, else ValueError."""
-    value = _number(max_step, "step leveling max_step (m)", 0.0, MAX_STEP_LIMIT)
-    if value == 0.0:
-        raise ValueError("step leveling max_step (m) must be above 0")
-    return value
-
-
-def _number(value, what, lo, hi):
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what} must be a number in {lo:g}..{hi:g}, got {value!r}") from None
-    if not lo <= out <= hi:
-        raise ValueError(f"{what} must be in {lo:g}..{hi:g}, got {out:g}")
-    return out
+    return positive_up_to(max_step, "step leveling max_step (m)", MAX_STEP_LIMIT)
 
 
 def _support(contact):

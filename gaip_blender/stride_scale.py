@@ -60,6 +60,7 @@ near there, and the lever only enters through the shank's turn at the two ZUPT p
 """
 import numpy as np
 
+from .bounded import number_in, positive_up_to
 from .skeleton import REST_OFFSETS
 
 LEGS = ((2, 7), (3, 8))  # (sensor index, ankle joint) of the left and right lower leg; contact columns 0, 1
@@ -75,42 +76,26 @@ RATE_HALF = 6  # frames either side of a ZUPT point for the shank's turn rate
 SHINS = np.array([(1.0 - SITE_FRACTION) * np.asarray(REST_OFFSETS[j], np.float64) for _, j in LEGS])
 
 
-def _number(value, what, lo, hi):
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what} must be a number in {lo:g}..{hi:g}, got {value!r}") from None
-    if not lo <= out <= hi:
-        raise ValueError(f"{what} must be in {lo:g}..{hi:g}, got {out:g}")
-    return out
-
-
 def check_strength(strength):
     """A strength in [0, 1] as a float, else ValueError."""
-    return _number(strength, "stride scaling strength", 0.0, 1.0)
+    return number_in(strength, "stride scaling strength", 0.0, 1.0)
 
 
 def check_gain(gain):
     """A gain in [1, 1.5] as a float (1: the update's stride as measured), else ValueError."""
-    return _number(gain, "stride scaling gain", 1.0, 1.5)
+    return number_in(gain, "stride scaling gain", 1.0, 1.5)
 
 
 def check_horizon(horizon_s):
     """A horizon in (0, 30] s as a float (how far from a frame the cycles it scales by may lie), else ValueError."""
-    value = _number(horizon_s, "stride scaling horizon (s)", 0.0, 30.0)
-    if value == 0.0:
-        raise ValueError("stride scaling horizon (s) must be above 0")
-    return value
+    return positive_up_to(horizon_s, "stride scaling horizon (s)", 30.0)
 
 
 def check_max_miss(max_miss):
     """None (no gate) or a miss in (0, 10] m/s as a float, else ValueError."""
     if max_miss is None:
         return None
-    value = _number(max_miss, "stride scaling max_miss (m/s)", 0.0, 10.0)
-    if value == 0.0:
-        raise ValueError("stride scaling max_miss (m/s) must be above 0 (None: no gate)")
-    return value
+    return positive_up_to(max_miss, "stride scaling max_miss (m/s, None: no gate)", 10.0)
 
 
 def mid_stances(prob):

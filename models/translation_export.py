@@ -4,7 +4,7 @@
            [--pose-card models/gaip.json] [--version 1.0.0] [--foot-weight W] [--stride-gain G] [--cache DIR]
            [--no-metrics] [--no-link] [--card-only] [--fusion-anchor STRENGTH] [--zupt-strength Z]
            [--joints-sigma S] [--root-sigma S] [--zupt-gain K] [--zupt-max-miss M] [--zupt-online]
-           [--zupt-horizon S]
+           [--zupt-horizon S] [--level-strength L] [--level-max-step M]
 
 The graph is models/translation_graph.LeanTranslationGraph (the same function as
 translation_net.TranslationGraph with the input features folded into the first layer: fewer, cheaper
@@ -24,7 +24,9 @@ left out when 0, which is also what a card without it means), with --zupt-gain a
 update's measured stride; left out when 1) and --zupt-max-miss as zupt_max_miss (m/s: cycles whose update misses by
 more are not used; left out when not given: no gate) and --zupt-horizon as zupt_horizon_s (s: how far from a
 frame the cycles it is scaled by may lie, offline; left out when not given: stride_scale.HORIZON_S); --zupt-online sets zupt_online: online solves and the
-live stream scale too, from the cycles already known (gaip_blender.stride_stream). --joints-sigma likewise goes in as joints_sigma:
+live stream scale too, from the cycles already known (gaip_blender.stride_stream). --level-strength goes in as
+level_strength (gaip_blender.step_level: the small height steps between footsteps taken out of the root; left
+out when 0), with --level-max-step as level_max_step_m (m; left out when not given: 0.1). --joints-sigma likewise goes in as joints_sigma:
 the Gaussian (frames) the engine smooths the pose graph's joints with before this graph reads them
 (gaip_blender.translation; left out when 0). --root-sigma goes in as root_sigma: the Gaussian (frames) an
 offline solve smooths the fused root with before the foot lock (gaip_blender.engine; left out when 0).
@@ -44,6 +46,8 @@ from gaip_mocap.gaip_blender.output_smoothing import check_sigma
 from gaip_mocap.gaip_blender.translation import MAX_SIGMA
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
+from gaip_mocap.gaip_blender.step_level import check_max_step as level_max_step
+from gaip_mocap.gaip_blender.step_level import check_strength as level_strength
 from gaip_mocap.gaip_blender.stride_scale import check_gain as stride_gain_check
 from gaip_mocap.gaip_blender.stride_scale import check_horizon as stride_horizon
 from gaip_mocap.gaip_blender.stride_scale import check_max_miss as stride_max_miss
@@ -74,6 +78,11 @@ ZUPT_ONLINE_CHOSEN_BY = ("python -m gaip_mocap.devtools.stride_online_sweep --ho
                          "split; the other motion of val and HDM05 bd as guards): the horizon "
                          "(stride_stream.CAUSAL_HORIZON_S, 0.75 s) with the lowest walks' drift whose guards' drift "
                          "and foot skating rise by at most 0.5 over no online scaling")
+LEVEL_CHOSEN_BY = ("python -m gaip_mocap.devtools.level_sweep --strengths 0.5,0.75,1 --max-steps 0.05,0.1,0.15 "
+                   "(offline solves as a bake runs them: the lowest mean walking drift of the training split and "
+                   "HDM05 bd, equal weight per split, whose foot lock angle cost on the training walks rises by "
+                   "at most 0.1 deg and whose guards, the other motion of val and HDM05 bd, rise by at most 0.5 "
+                   "in drift and in foot skating unless it stays <= 0 cm/s)")
 ROOT_SIGMA_CHOSEN_BY = ("python -m gaip_mocap.devtools.root_sweep --sigmas 0,1,1.5,2,3 (val and HDM05 bd, "
                         "clean sensors: the largest sigma at which the offline root's acceleration RMS stays at or "
                         "above the ground truth's: as smooth as the real motion, not smoother)")
@@ -166,6 +175,10 @@ def main(argv=None):
                          "(default: gaip_blender.stride_scale.HORIZON_S)")
     ap.add_argument("--zupt-online", action="store_true",
                     help="with --zupt-strength: scale online solves and the live stream too (gaip_blender.stride_stream)")
+    ap.add_argument("--level-strength", type=_checked(level_strength), default=0.0, metavar="L",
+                    help="step leveling strength 0..1 (gaip_blender.step_level; default 0: off)")
+    ap.add_argument("--level-max-step", type=_checked(level_max_step), default=None, metavar="M",
+                    help="with --level-strength: height steps of M m and more are kept (default 0.1)")
     ap.add_argument("--joints-sigma", type=_sigma_frames, default=0.0, metavar="S",
                     help="smooth the joints this graph reads by S frames (gaip_blender.translation; default 0: off)")
     ap.add_argument("--root-sigma", type=_sigma_frames, default=0.0, metavar="S",
@@ -231,6 +244,11 @@ def fusion_block(args):
         if getattr(args, "zupt_online", False):
             block["zupt_online"] = True
             block["zupt_online_chosen_by"] = ZUPT_ONLINE_CHOSEN_BY
+    if getattr(args, "level_strength", 0.0):
+        block["level_strength"] = args.level_strength
+        if getattr(args, "level_max_step", None) is not None:
+            block["level_max_step_m"] = args.level_max_step
+        block["level_chosen_by"] = LEVEL_CHOSEN_BY
     if args.joints_sigma:
         block["joints_sigma"] = args.joints_sigma
         block["joints_sigma_chosen_by"] = JOINTS_SIGMA_CHOSEN_BY

@@ -31,7 +31,9 @@ online_unlocked_p50_ms, online_unlocked_p99_ms. Sensor anchoring (gaip_blender.s
 default) likewise: online_anchored_p50_ms, online_anchored_p99_ms, online_unanchored_p50_ms,
 online_unanchored_p99_ms. Online stride scaling (gaip_blender.stride_stream, when the translation card sets
 fusion.zupt_online) likewise, against the same translation model with it off: online_stride_p50_ms,
-online_stride_p99_ms, online_unstrided_p50_ms, online_unstrided_p99_ms.
+online_stride_p99_ms, online_unstrided_p50_ms, online_unstrided_p99_ms. Step leveling (gaip_blender.step_level,
+when the card sets fusion.level_strength) likewise: online_leveled_p50_ms, online_leveled_p99_ms,
+online_unleveled_p50_ms, online_unleveled_p99_ms.
 """
 import json
 import tempfile
@@ -197,12 +199,13 @@ def setting_share(engine, frames, **setting):
     return tuple(float(np.percentile(lat[i], q) * ms) for i in (0, 1) for q in (50, 99))
 
 
-def _without_online_stride(tm):
-    """The same translation model (its session shared) with the online stride scaling off."""
+def _translation_with(tm, **settings):
+    """The same translation model (its session shared) with other fusion settings."""
     import copy
-    off = copy.copy(tm)
-    off.zupt_online = False
-    return off
+    other = copy.copy(tm)
+    for name, value in settings.items():
+        setattr(other, name, value)
+    return other
 
 
 def bench_online(engine, graph, frames, ref_frames):
@@ -310,8 +313,11 @@ def run(args):
         locked = setting_share(engine, 300 if quick else 3000, foot_lock=False) \
             if engine.translation is not None and engine.foot_lock else None
         anchored = setting_share(engine, 300 if quick else 3000, anchor=0.0) if engine.anchor else None
-        strided = setting_share(engine, 300 if quick else 3000, translation=_without_online_stride(engine.translation)) \
-            if engine.translation is not None and engine.translation.zupt_online else None
+        tm = engine.translation
+        strided = setting_share(engine, 300 if quick else 3000, translation=_translation_with(tm, zupt_online=False)) \
+            if tm is not None and tm.zupt_online else None
+        leveled = setting_share(engine, 300 if quick else 3000, translation=_translation_with(tm, level_strength=0.0)) \
+            if tm is not None and tm.level_strength else None
         keys, keys_ref = bench_keys(bpy, ext, 600 if quick else 3600, 20 if quick else 600)
         bake_frames = 3600 if quick else 36000
         bake_s, parts = bench_bake(bpy, ext, engine, tmp, bake_frames)
@@ -334,10 +340,12 @@ def run(args):
         for key, v in zip(("online_anchored_p50_ms", "online_anchored_p99_ms", "online_unanchored_p50_ms",
                            "online_unanchored_p99_ms"), anchored):
             res[key] = v
-    if strided is not None:
-        for key, v in zip(("online_stride_p50_ms", "online_stride_p99_ms", "online_unstrided_p50_ms",
-                           "online_unstrided_p99_ms"), strided):
-            res[key] = v
+    for share, names in ((strided, ("online_stride_p50_ms", "online_stride_p99_ms", "online_unstrided_p50_ms",
+                                    "online_unstrided_p99_ms")),
+                         (leveled, ("online_leveled_p50_ms", "online_leveled_p99_ms", "online_unleveled_p50_ms",
+                                    "online_unleveled_p99_ms"))):
+        if share is not None:
+            res.update(zip(names, share))
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
     if paper is not None:
@@ -363,6 +371,9 @@ def run(args):
     if strided is not None:
         print(f"{'   online stride scaling, in turn':<34} p50 {strided[0]:.2f} / p99 {strided[1]:.2f} ms scaled, "
               f"p50 {strided[2]:.2f} / p99 {strided[3]:.2f} ms without")
+    if leveled is not None:
+        print(f"{'   step leveling, in turn':<34} p50 {leveled[0]:.2f} / p99 {leveled[1]:.2f} ms leveled, "
+              f"p50 {leveled[2]:.2f} / p99 {leveled[3]:.2f} ms without")
     if tr_fps is None:
         print(f"   (no translation model: {engine.translation_note})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))

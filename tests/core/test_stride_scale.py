@@ -10,6 +10,8 @@ import pytest
 from gaip_mocap.gaip_blender import stride_scale as ss
 from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix
 
+from edited_card import translation_with
+
 FPS = 60.0
 PERIOD = 75        # frames per gait cycle of one foot
 SWING = 30         # frames of it in the air
@@ -235,37 +237,13 @@ def test_the_engine_scales_the_offline_root_before_the_lock_and_leaves_online_al
                                        ("zupt_horizon_s", 0), ("zupt_horizon_s", -1), ("zupt_horizon_s", 31),
                                        ("zupt_horizon_s", "long")])
 def test_a_bad_card_setting_is_refused(tmp_path, key, value):
-    import json
-    import shutil
-
     from gaip_mocap.gaip_blender.errors import ModelError
     from gaip_mocap.gaip_blender.translation import TranslationModel
-    folder = tmp_path / "m"
-    folder.mkdir()
-    for name in ("translation.onnx", "translation.json"):
-        shutil.copyfile(SHIPPED.parent / name, folder / name)
-    card = folder / "translation.json"
-    data = json.loads(card.read_text())
-    data["fusion"][key] = value
-    card.write_text(json.dumps(data))
     with pytest.raises(ModelError, match=key):
-        TranslationModel(folder / "translation.onnx")
+        TranslationModel(translation_with(tmp_path / "m", **{key: value}))
 
 
 def test_a_card_without_gain_or_gate_measures_as_before(tmp_path):
-    import json
-    import shutil
-
     from gaip_mocap.gaip_blender.translation import TranslationModel
-    folder = tmp_path / "m"
-    folder.mkdir()
-    for name in ("translation.onnx", "translation.json"):
-        shutil.copyfile(SHIPPED.parent / name, folder / name)
-    card = folder / "translation.json"
-    data = json.loads(card.read_text())
-    data["fusion"].pop("zupt_gain", None)
-    data["fusion"].pop("zupt_max_miss", None)
-    data["fusion"].pop("zupt_horizon_s", None)
-    card.write_text(json.dumps(data))
-    model = TranslationModel(folder / "translation.onnx")
+    model = TranslationModel(translation_with(tmp_path / "m", drop=("zupt_gain", "zupt_max_miss", "zupt_horizon_s")))
     assert model.zupt_gain == 1.0 and model.zupt_max_miss is None and model.zupt_horizon_s == ss.HORIZON_S

@@ -1,15 +1,13 @@
 """gaip_blender.stride_stream: stride scaling from the cycles already known, frame by frame. Its stances are
 stride_scale's, found as they end; a synthetic walk whose take under-travels is lengthened once a cycle is
 over and not before; a whole take scales as the live stream does (the shipped pair, the walking fixture)."""
-import json
-import shutil
-
 import numpy as np
 import pytest
 
 from gaip_mocap.gaip_blender import stride_scale as ss
 from gaip_mocap.gaip_blender import stride_stream as sst
 
+from edited_card import translation_with
 from test_stride_scale import FPS, PERIOD, SHIPPED, _walk, synthetic_walk
 
 
@@ -95,13 +93,5 @@ def test_the_live_stream_scales_as_the_online_solve():
 def test_a_bad_card_online_switch_is_refused(tmp_path, value):
     from gaip_mocap.gaip_blender.errors import ModelError
     from gaip_mocap.gaip_blender.translation import TranslationModel
-    folder = tmp_path / "m"
-    folder.mkdir()
-    for name in ("translation.onnx", "translation.json"):
-        shutil.copyfile(SHIPPED.parent / name, folder / name)
-    card = folder / "translation.json"
-    data = json.loads(card.read_text())
-    data["fusion"]["zupt_online"] = value
-    card.write_text(json.dumps(data))
     with pytest.raises(ModelError, match="zupt_online"):
-        TranslationModel(folder / "translation.onnx")
+        TranslationModel(translation_with(tmp_path / "m", zupt_online=value))

@@ -49,15 +49,22 @@ def test_a_grid_of_gains_is_keyed_by_pairs_and_the_gain_stretches_the_stride(tin
     assert TF.choose({(1.0, 1.0): res[(1.0, 1.0)]}, -1e9) == (1.0, 1.0)
 
 
-def test_a_grid_of_zupt_strengths_is_keyed_by_triples_and_runs_the_stride_scaling(tiny_model, monkeypatch):  # noqa: F811
+def _scaling_calls(model_path, monkeypatch, arg):
+    """One prepared synthetic clip, the network's outputs stubbed (full contact, no velocity), and the list
+    that records argument `arg` of every stride_scale.take_translation call."""
     from gaip_mocap.gaip_blender import stride_scale
-    engine = Engine(tiny_model[0], translation=False)
+    engine = Engine(model_path, translation=False)
     clips = [prepare(c, engine) for c in synthetic_clips(1, 180, 4)]
     calls = []
     real = stride_scale.take_translation
     monkeypatch.setattr(TF, "predict", lambda net, c: (np.ones((len(c["joints"]), 2), np.float32),
                                                        np.zeros((len(c["joints"]), 3))))
-    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: calls.append(a[6]) or real(*a))
+    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: calls.append(a[arg]) or real(*a))
+    return clips, calls
+
+
+def test_a_grid_of_zupt_strengths_is_keyed_by_triples_and_runs_the_stride_scaling(tiny_model, monkeypatch):  # noqa: F811
+    clips, calls = _scaling_calls(tiny_model[0], monkeypatch, 6)
     res = TF.grid(None, clips, [1.0], zupts=[0.0, 0.5])
     assert set(res) == {(1.0, 1.0, 0.0), (1.0, 1.0, 0.5)} and calls == [0.0, 0.5]
     assert TF.choose({(1.0, 1.0, 0.5): res[(1.0, 1.0, 0.5)]}, -1e9) == (1.0, 1.0, 0.0)   # none passes: plain
@@ -65,13 +72,7 @@ def test_a_grid_of_zupt_strengths_is_keyed_by_triples_and_runs_the_stride_scalin
 
 def test_a_grid_of_horizons_is_keyed_by_six_tuples_and_reaches_the_stride_scaling(tiny_model, monkeypatch):  # noqa: F811
     from gaip_mocap.gaip_blender import stride_scale
-    engine = Engine(tiny_model[0], translation=False)
-    clips = [prepare(c, engine) for c in synthetic_clips(1, 180, 4)]
-    calls = []
-    real = stride_scale.take_translation
-    monkeypatch.setattr(TF, "predict", lambda net, c: (np.ones((len(c["joints"]), 2), np.float32),
-                                                       np.zeros((len(c["joints"]), 3))))
-    monkeypatch.setattr(stride_scale, "take_translation", lambda *a: calls.append(a[9]) or real(*a))
+    clips, calls = _scaling_calls(tiny_model[0], monkeypatch, 9)
     res = TF.grid(None, clips, [1.0], zupts=[1.0], horizons=[0.6, 3.0])
     assert set(res) == {(1.0, 1.0, 1.0, 1.0, None, 0.6), (1.0, 1.0, 1.0, 1.0, None, 3.0)} and calls == [0.6, 3.0]
     assert TF._full((1.0, 1.0, 0.5)) == (1.0, 1.0, 0.5, 1.0, None, stride_scale.HORIZON_S)
