@@ -7,7 +7,7 @@
            [--foot-lock] [--max-angle-cost DEG] [--gains 1,1.04,1.08] [--anchor STRENGTH]
            [--zupt 0,0.5,1] [--guard val,crosslab_select] [--max-guard-rise 0.5]
            [--zupt-gains 1,1.04,1.08] [--zupt-max-miss none,0.5] [--select crosslab_select] [--skate-ceiling 0]
-           [--zupt-horizons 0.6,1,3]
+           [--zupt-horizons 0.6,1,3] [--level 0.75:0.1]
 
 On the walking and running clips of the training split (never the held-out, validation or cross-lab
 ones, which the figures are reported on), for each foot_weight: drift and foot skating of the fused
@@ -40,7 +40,9 @@ lets a guard split's foot skating rise by more than --max-guard-rise while it st
 (0: the feet slide no more than the mocap's own feet do); its drift bound stays. --zupt-horizons adds the
 stride scaling's offline horizon (s: how far from a frame the cycles it is scaled by may lie; stride_scale's
 HORIZON_S otherwise) to the grid; every key is then a 6-tuple ending in it, passed to
-models.translation_export as --zupt-horizon.
+models.translation_export as --zupt-horizon. --level STRENGTH:MAX_STEP scores every candidate with the step
+leveling (gaip_blender.step_level) after the scaling, as a card with that leveling runs; the --guard solves go
+through the engine, which uses the card's own.
 """
 import argparse
 import sys
@@ -48,7 +50,7 @@ import sys
 import numpy as np
 import torch
 
-from gaip_mocap.gaip_blender import root_motion, stride_scale
+from gaip_mocap.gaip_blender import root_motion, step_level, stride_scale
 from gaip_mocap.gaip_blender.fk import root_relative_joints
 from gaip_mocap.gaip_blender.foot_lock import lock_take
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
@@ -72,7 +74,7 @@ def onnx_predictor(model):
 
 
 def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,), zupt_gains=None, max_misses=None,
-         horizons=None):
+         horizons=None, level=None):
     """{weight: aggregate metrics} of the fused trajectories of prepared clips ({(weight, gain): ...} when
     more than one gain, {(weight, gain, zupt_strength): ...} when more than one zupt strength,
     {(weight, gain, zupt_strength, zupt_gain, zupt_max_miss): ...} when zupt_gains or max_misses is given, and
@@ -95,6 +97,8 @@ def grid(net, clips, weights, fps=60.0, lock=False, gains=(1.0,), zupts=(0.0,), 
             fused = c.get("fuse_joints", c["joints"])   # the anchored pose's, when the clips were anchored
             trans = root_motion.take_translation(contact, v, fused, fps, foot_weight=w, stride_gain=g)
             trans = stride_scale.take_translation(trans, fused, contact, c["ori"], c["acc"], fps, z, k, m, h)
+            if level:   # (strength, max_step): the step leveling after the scaling, as the engine runs it
+                trans = step_level.take_translation(trans, fused, contact, level[0], level[1])
             if not lock:
                 rows.append(TM.sequence_metrics(trans, fused, c["true_joints"], fps))
                 continue
@@ -217,6 +221,9 @@ def main(argv=None):
                     help="also minimise the drift of these splits' walking and running clips (equal weight per split)")
     ap.add_argument("--skate-ceiling", type=float, default=None, metavar="CM_S",
                     help="with --guard: a guard split's skating may rise past --max-guard-rise while it stays <= this")
+    ap.add_argument("--level", default=None, metavar="STRENGTH:MAX_STEP",
+                    help="score every candidate with the step leveling at that setting (gaip_blender.step_level; "
+                         "default: none); the --guard solves use the card's own")
     ap.add_argument("--zupt-horizons", default=None,
                     help="stride scaling horizons in s to try (gaip_blender.stride_scale; keys become 6-tuples)")
     args = ap.parse_args(argv)
@@ -241,8 +248,15 @@ def main(argv=None):
         None if m.strip().lower() == "none" else stride_scale.check_max_miss(m) for m in args.zupt_max_miss.split(",")]
     horizons = None if args.zupt_horizons is None else [
         stride_scale.check_horizon(h) for h in args.zupt_horizons.split(",")]
+    level = None
+    if args.level:
+        try:
+            strength, max_step = args.level.split(":")
+            level = (step_level.check_strength(strength), step_level.check_max_step(max_step))
+        except ValueError as err:
+            ap.error(f"--level STRENGTH:MAX_STEP: {err}")
     scaling = dict(lock=lock, gains=gains, zupts=zupts, zupt_gains=zupt_gains, max_misses=max_misses,
-                   horizons=horizons)
+                   horizons=horizons, level=level)
     results = grid(net, clips, weights, **scaling)
     objective, selected = None, {}
     if args.select:

@@ -122,3 +122,15 @@ def test_anchored_clips_fuse_from_the_anchored_feet_and_feed_the_graph_its_own_j
     grid_plain = TF.grid(TF.onnx_predictor(model), [plain], [1.0])[1.0]
     grid_anch = TF.grid(TF.onnx_predictor(model), [anchored], [1.0])[1.0]
     assert grid_plain["root_err_cm"]["mean"] != grid_anch["root_err_cm"]["mean"]
+
+
+def test_a_grid_with_level_runs_the_step_leveling_after_the_scaling(tiny_model, monkeypatch):  # noqa: F811
+    from gaip_mocap.gaip_blender import step_level
+    clips, _ = _scaling_calls(tiny_model[0], monkeypatch, 6)
+    seen = []
+    real = step_level.take_translation
+    monkeypatch.setattr(step_level, "take_translation", lambda *a: seen.append(a[3:5]) or real(*a))
+    TF.grid(None, clips, [1.0], zupts=[0.0, 1.0], level=(0.75, 0.1))
+    assert seen == [(0.75, 0.1), (0.75, 0.1)]
+    TF.grid(None, clips, [1.0], zupts=[0.0, 1.0])
+    assert len(seen) == 2                                   # no leveling unless asked
