@@ -50,7 +50,7 @@ class StrideStream:
         self._ankle = np.zeros((self.size, 2, 3))
         self.t = -1
         self._feet = (_Foot(), _Foot())
-        self._cycles = []       # (last frame, ratio) of the known cycles, oldest first
+        self._cycles = []       # (last frame, ratio) of the known cycles, in the order they became known
         self._fused = None      # the last frame's fused root
         self._out = None        # and its scaled one
 
@@ -114,8 +114,9 @@ class StrideStream:
             self._cycles.append((mid, ratio))
 
     def _factor(self, t):
-        while self._cycles and self._cycles[0][0] < t - self.horizon:
-            self._cycles.pop(0)
+        if self._cycles and min(end for end, _ in self._cycles) < t - self.horizon:
+            # a foot's cycle may become known after a later-ending one of the other foot: filter, not pop
+            self._cycles = [c for c in self._cycles if c[0] >= t - self.horizon]
         if not self._cycles or not self.strength:
             return 1.0
         ratios = sorted(r for _, r in self._cycles)

@@ -95,3 +95,11 @@ def test_a_bad_card_online_switch_is_refused(tmp_path, value):
     from gaip_mocap.gaip_blender.translation import TranslationModel
     with pytest.raises(ModelError, match="zupt_online"):
         TranslationModel(translation_with(tmp_path / "m", zupt_online=value))
+
+
+def test_a_cycle_known_late_but_ended_long_ago_is_not_used():
+    stream = sst.StrideStream(FPS, 1.0)
+    stream._cycles = [(100, 1.5), (10, 1.2)]     # the second foot's cycle became known after the first's
+    t = 60 + int(stream.horizon)
+    assert stream._factor(t) == 1.5 and stream._cycles == [(100, 1.5)]
+    assert stream._factor(100 + int(stream.horizon) + 1) == 1.0
