@@ -13,7 +13,7 @@ ring buffer of BUFFER_S seconds (a cycle reaching further back than that is skip
 frame stay the fusion's.
 
 `online_translation` runs the stream over a whole take, so a take solved online and the live stream scale
-alike. Costs a push about 10 us, plus a cycle's update (about 50 us) when one ends.
+alike. A push costs about 30 us (a cycle's update, when one ends, about 100 us more; bench: +0.05 ms at p50).
 """
 import numpy as np
 
