@@ -52,18 +52,13 @@ def _support(contact):
 def stances(contact, high=DEFAULT_HIGH):
     """[(start, stop, foot)] of the take's stances (frames start .. stop-1, foot 0 left / 1 right)."""
     side, prob = _support(contact)
-    full = prob >= high
-    out, t, num = [], 0, len(side)
-    while t < num:
-        if not full[t]:
-            t += 1
-            continue
-        start = t
-        while t < num and full[t] and side[t] == side[start]:
-            t += 1
-        if t - start >= MIN_FRAMES:
-            out.append((start, t, int(side[start])))
-    return out
+    key = np.where(prob >= high, side, -1)           # the supporting foot on full-contact frames, else -1
+    if not len(key):
+        return []
+    edges = np.flatnonzero(np.diff(key)) + 1
+    starts, stops = np.r_[0, edges], np.r_[edges, len(key)]
+    keep = (key[starts] >= 0) & (stops - starts >= MIN_FRAMES)
+    return [(int(a), int(b), int(key[a])) for a, b in zip(starts[keep], stops[keep])]
 
 
 def take_translation(trans, joints, contact, strength, max_step, high=DEFAULT_HIGH):
@@ -74,17 +69,15 @@ def take_translation(trans, joints, contact, strength, max_step, high=DEFAULT_HI
     if not strength or len(trans) < 2:
         return trans
     feet = np.asarray(joints, np.float64)[:, list(FOOT_JOINTS), 1]
-    offset = np.zeros(len(trans))
+    change = np.zeros(len(trans))   # the offset's change per frame: each correction spread over its ramp
     before = None        # (height, stop) of the stance before
     for start, stop, foot in stances(contact, high):
         height = float(np.median(trans[start:stop, 1] + feet[start:stop, foot]))
         if before is not None and abs(height - before[0]) < max_step:
-            first = max(before[1], start - RAMP)
-            ramp = np.ones(len(trans) - first)
-            ramp[:start - first] = np.arange(1, start - first + 1) / (start - first + 1)
-            offset[first:] -= strength * (height - before[0]) * ramp
+            first = max(before[1], start - RAMP)      # the ramp's frames: first .. start
+            change[first:start + 1] -= strength * (height - before[0]) / (start - first + 1)
         before = (height, stop)
-    trans[:, 1] += offset
+    trans[:, 1] += np.cumsum(change)
     return trans
 
 

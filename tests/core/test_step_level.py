@@ -48,6 +48,30 @@ def test_the_stances_are_the_full_contact_runs_of_one_foot():
     assert all(b - a == STANCE and f == k % 2 for k, (a, b, f) in enumerate(found))
 
 
+def _stances_by_frame(contact, high=0.9):
+    """The definition, one frame at a time: runs of one supporting foot at full contact, MIN_FRAMES long."""
+    out, run = [], None
+    for t, (left, right) in enumerate(contact):
+        foot = 1 if right > left else 0
+        full = (right if foot else left) >= high
+        if full and run is not None and run[2] == foot:
+            run[1] = t + 1
+            continue
+        if run is not None and run[1] - run[0] >= sl.MIN_FRAMES:
+            out.append(tuple(run))
+        run = [t, t + 1, foot] if full else None
+    if run is not None and run[1] - run[0] >= sl.MIN_FRAMES:
+        out.append(tuple(run))
+    return out
+
+
+def test_the_stances_match_their_definition_on_random_contacts():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        contact = np.clip(np.repeat(rng.random((30, 2)), rng.integers(1, 8), axis=0) * 1.3, 0, 1)
+        assert sl.stances(contact) == _stances_by_frame(contact)
+
+
 def test_offline_the_footsteps_come_back_to_one_level_and_only_the_height_moves():
     trans, joints, contact, _ = sinking_walk()
     assert np.ptp(_stance_heights(trans, joints, contact)) > 0.1            # 14 cm sunk before
