@@ -15,7 +15,8 @@ metres, the root's height from that stance on is lowered by `strength` times the
 step (a stair, a box, a kerb) is kept as the pose has it. A strength of 0 returns the trans it was given.
 
 - offline (`take_translation`): a stance's height is its median, and the correction ramps in over the
-  RAMP frames before the stance starts (the swing and the double support before it);
+  RAMP frames before the stance starts (the swing and the double support before it; where the stance before
+  ends later than that, the ramp still takes RAMP frames, so the root never jumps);
 - online and live (`LevelStream`, `online_translation`): a stance is known on its MIN_FRAMES-th frame,
   its height is the one on that frame, and the correction ramps in over the RAMP frames after it.
 
@@ -70,13 +71,13 @@ def take_translation(trans, joints, contact, strength, max_step, high=DEFAULT_HI
         return trans
     feet = np.asarray(joints, np.float64)[:, list(FOOT_JOINTS), 1]
     change = np.zeros(len(trans))   # the offset's change per frame: each correction spread over its ramp
-    before = None        # (height, stop) of the stance before
+    before = None        # height of the stance before
     for start, stop, foot in stances(contact, high):
         height = float(np.median(trans[start:stop, 1] + feet[start:stop, foot]))
-        if before is not None and abs(height - before[0]) < max_step:
-            first = max(before[1], start - RAMP)      # the ramp's frames: first .. start
-            change[first:start + 1] -= strength * (height - before[0]) / (start - first + 1)
-        before = (height, stop)
+        if before is not None and abs(height - before) < max_step:
+            first = max(start - RAMP, 0)   # the ramp's frames, first .. start, even where the stance before ends later
+            change[first:start + 1] -= strength * (height - before) / (start - first + 1)
+        before = height
     trans[:, 1] += np.cumsum(change)
     return trans
 

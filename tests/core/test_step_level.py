@@ -12,11 +12,11 @@ from test_stride_scale import SHIPPED, _walk
 STANCE, SWAP = 40, 8   # frames of one foot's full contact, frames of the handover between stances
 
 
-def sinking_walk(steps=8, step_m=-0.02, stair=None):
+def sinking_walk(steps=8, step_m=-0.02, stair=None, swap=SWAP):
     """(trans, joints, contact, stance starts): the support alternates feet; each new stance's foot lands
     step_m lower than the one before (stair: that stance index lands `stair` m higher instead), and the
     root follows the planted foot, as the fusion does."""
-    period = STANCE + SWAP
+    period = STANCE + swap
     frames = steps * period
     contact = np.zeros((frames, 2))
     trans = np.zeros((frames, 3))
@@ -27,8 +27,8 @@ def sinking_walk(steps=8, step_m=-0.02, stair=None):
         s = k * period
         foot = k % 2
         contact[s:s + STANCE, foot] = 1.0
-        contact[s + STANCE:s + period, foot] = np.linspace(0.85, 0.2, SWAP)
-        contact[s + STANCE:s + period, 1 - foot] = np.linspace(0.3, 0.8, SWAP)
+        contact[s + STANCE:s + period, foot] = np.linspace(0.85, 0.2, swap)
+        contact[s + STANCE:s + period, 1 - foot] = np.linspace(0.3, 0.8, swap)
         if k:
             height += stair if stair is not None and k == steps // 2 else step_m
         trans[s:s + period, 1] = height
@@ -82,6 +82,14 @@ def test_offline_the_footsteps_come_back_to_one_level_and_only_the_height_moves(
     half = sl.take_translation(trans, joints, contact, 0.5, 0.1)
     np.testing.assert_allclose(np.diff(_stance_heights(half, joints, contact)), -0.01, atol=1e-12)
     assert np.array_equal(sl.take_translation(trans, joints, contact, 0.0, 0.1), trans)
+
+
+def test_a_stance_that_follows_at_once_is_still_ramped_in():
+    trans, joints, contact, _ = sinking_walk(swap=0)          # one foot's full contact straight after the other's
+    assert all(b == a2 for (_, b, _), (a2, _, _) in zip(sl.stances(contact), sl.stances(contact)[1:]))
+    out = sl.take_translation(trans, joints, contact, 1.0, 0.1)
+    np.testing.assert_allclose(_stance_heights(out, joints, contact), -0.9, atol=0.02 / (sl.RAMP + 1) + 1e-12)
+    assert np.abs(np.diff(out[:, 1] - trans[:, 1])).max() <= 0.02 / (sl.RAMP + 1) + 1e-12
 
 
 def test_a_step_up_larger_than_max_step_is_kept():
