@@ -170,12 +170,12 @@ class Engine:
                 level = step_level.take_translation if mode == "offline" else step_level.online_translation
                 trans = level(trans, keyed, contact, tm.level_strength, tm.level_max_step_m, tm.high)
                 if floor:   # leveling may lower a foot under the floor it was kept above
-                    trans[:, 1] = np.maximum(trans[:, 1], root_motion.floor_height(keyed))
+                    root_motion.above_floor(trans, keyed)
             if tm.root_sigma and mode == "offline":
                 trans = smooth_along_time(trans, tm.root_sigma, np.float64)
                 if floor:   # the smoothing may take a foot under the floor it was kept above
                     keyed = _keyed_joints(pose, graph_joints) if keyed is None else keyed
-                    trans[:, 1] = np.maximum(trans[:, 1], root_motion.floor_height(keyed))
+                    root_motion.above_floor(trans, keyed)
             locked = fl.lock_take(pose, trans, contact) if self.foot_lock else pose
             if locked is not pose:
                 pose, keyed = locked, None
@@ -367,7 +367,7 @@ class OnlineStream:
             if self.level is not None:    # as Engine.solve online
                 trans = self.level.step(trans, self.last_joints, self.last_contact)
                 if self.tracker.floor:
-                    trans[1] = max(trans[1], float(root_motion.floor_height(self.last_joints[None])[0]))
+                    root_motion.above_floor(trans, self.last_joints)
             self.last_trans = trans
             locked = pose_t if self.lock is None else self.lock.step(pose_t, trans, self.last_contact)
             if locked is not pose_t:

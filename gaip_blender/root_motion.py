@@ -53,6 +53,13 @@ def floor_height(joints):
     return FLOOR_Y - PELVIS_Y - low
 
 
+def above_floor(trans, joints):
+    """trans (T,3) or (3,), in place and returned, with each height raised to floor_height where the
+    joints (T,24,3) or (24,3) of that frame would put a foot joint under the floor."""
+    trans[..., 1] = np.maximum(trans[..., 1], floor_height(np.reshape(joints, (-1, 24, 3))).reshape(trans.shape[:-1]))
+    return trans
+
+
 def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT_LOW, high=DEFAULT_HIGH,
                    foot_weight=DEFAULT_FOOT_WEIGHT, stride_gain=DEFAULT_STRIDE_GAIN):
     """(T,3) root velocity in m/s. contact (T,2), velocity (T,3), joints (T,24,3); prev_joints (24,3):
@@ -102,7 +109,7 @@ def planted(trans, contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DE
     keyed = np.asarray(keyed_joints, dtype=np.float64).reshape(-1, 24, 3)
     out = trans.reshape(-1, 3) + plant_offset(contact, keyed, fused_joints, low, high, foot_weight)
     if floor:
-        out[:, 1] = np.maximum(out[:, 1], floor_height(keyed))
+        above_floor(out, keyed)
     return out.reshape(trans.shape)
 
 
@@ -163,6 +170,6 @@ class RootTracker:
                  for n, b, u in zip(now, before, np.asarray(velocity, dtype=np.float64).reshape(3).tolist())]
             pos = self.position + np.array(v) / fps
         if self.floor:
-            pos[1] = max(pos[1], floor_height(joints[None])[0])
+            above_floor(pos, joints)
         self.position, self.prev_joints = pos, joints
         return pos.copy()
