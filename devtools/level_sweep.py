@@ -32,21 +32,17 @@ def figures(engine, clips, mode, locked_cost=False):
     the clips solved in `mode`."""
     from gaip_mocap.mocap_data import translation_metrics as TM
     from gaip_mocap.mocap_data.metrics import global_angle_errors
-    rows = []
-    for clip in clips:
-        sol = engine.solve(clip["ori"], clip["acc"], mode=mode)
-        m = TM.sequence_metrics(sol.trans, sol.joints, clip["joints"], engine.fps)
+    from gaip_mocap.models.translation_eval import solved_means
+
+    def height_and_cost(clip, sol):
         pelvis = TM.world_joints(sol.trans, sol.joints)[:, 0]
         true = np.asarray(clip["joints"], np.float64)[:, 0]
-        height = 100.0 * ((pelvis[-1, 1] - pelvis[0, 1]) - (true[-1, 1] - true[0, 1]))
-        cost = np.nan
-        if locked_cost:
-            unlocked = clip["_unlocked"]
-            cost = float(global_angle_errors(sol.pose, clip["pose"]).mean()) - unlocked
-        rows.append([np.nan if m[k] is None else m[k] for k in ("drift_pct", "foot_skate_cm_s")] + [height, cost])
-    rows = np.array(rows, np.float64).reshape(-1, 4)
-    ok = np.isfinite(rows)
-    return tuple(float(rows[ok[:, i], i].mean()) if ok[:, i].any() else float("nan") for i in range(4))
+        cost = float(global_angle_errors(sol.pose, clip["pose"]).mean()) - clip["_unlocked"] if locked_cost else None
+        return {"height_cm": 100.0 * ((pelvis[-1, 1] - pelvis[0, 1]) - (true[-1, 1] - true[0, 1])),
+                "lock_cost_deg": cost}
+
+    return solved_means(engine, clips, mode, ("drift_pct", "foot_skate_cm_s", "height_cm", "lock_cost_deg"),
+                        height_and_cost)
 
 
 def main(argv=None):

@@ -21,19 +21,6 @@ import sys
 import numpy as np
 
 
-def mean_figures(engine, clips):
-    """(mean drift %, mean foot skate cm/s) of the clips solved online (NaN where no clip has the figure)."""
-    from gaip_mocap.mocap_data import translation_metrics as TM
-    rows = []
-    for clip in clips:
-        sol = engine.solve(clip["ori"], clip["acc"], mode="online")
-        m = TM.sequence_metrics(sol.trans, sol.joints, clip["joints"], engine.fps)
-        rows.append([np.nan if m[k] is None else m[k] for k in ("drift_pct", "foot_skate_cm_s")])
-    rows = np.array(rows, np.float64).reshape(-1, 2)
-    ok = np.isfinite(rows)
-    return tuple(float(rows[ok[:, i], i].mean()) if ok[:, i].any() else float("nan") for i in range(2))
-
-
 def clip_groups(cache, select, report, guard):
     """({split: walking/running clips} of select and report, {split: the other clips} of guard): mirrored
     copies left out, and the training split's held-out clips."""
@@ -67,6 +54,7 @@ def choose(rows, max_rise):
 def main(argv=None):
     from gaip_mocap.gaip_blender import stride_stream
     from gaip_mocap.gaip_blender.engine import Engine
+    from gaip_mocap.models.translation_eval import solved_means
     ap = argparse.ArgumentParser(prog="python -m gaip_mocap.devtools.stride_online_sweep",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--model", default="models/gaip.onnx")
@@ -92,9 +80,9 @@ def main(argv=None):
         tm.zupt_online = horizon is not None
         if horizon is not None:
             stride_stream.CAUSAL_HORIZON_S = horizon
-        sel = {sp: mean_figures(engine, c)[0] for sp, c in select.items()}
-        grd = {sp: mean_figures(engine, c) for sp, c in guard.items()}
-        rep = {sp: mean_figures(engine, c)[0] for sp, c in report.items()}
+        sel = {sp: solved_means(engine, c, "online")[0] for sp, c in select.items()}
+        grd = {sp: solved_means(engine, c, "online") for sp, c in guard.items()}
+        rep = {sp: solved_means(engine, c, "online")[0] for sp, c in report.items()}
         rows.append((horizon, sel, grd))
         print(f"| {'off' if horizon is None else f'{horizon:g} s'} | " + " | ".join(f"{v:.2f}" for v in sel.values())
               + " | " + " | ".join(f"{d:.2f} / {k:+.2f}" for d, k in grd.values()) + " | "

@@ -69,6 +69,19 @@ def score_clip(engine, clip, mode, realism=None):
             "frames": int(len(ori)), **m}
 
 
+def solved_means(engine, clips, mode="offline", keys=("drift_pct", "foot_skate_cm_s"), extra=None):
+    """(mean of each key, NaN where no clip has it) of the clips solved by engine in `mode` from their cache
+    IMUs and scored by translation_metrics.sequence_metrics; the means are aggregate's, over the clips that have
+    the figure. extra(clip, solution) -> {key: value or None}: more figures of the same solve."""
+    rows = []
+    for clip in clips:
+        sol = engine.solve(clip["ori"], clip["acc"], mode=mode)
+        row = TM.sequence_metrics(sol.trans, sol.joints, clip["joints"], engine.fps)
+        rows.append(row if extra is None else {**row, **extra(clip, sol)})
+    agg = TM.aggregate(rows, keys)
+    return tuple(float("nan") if agg[k] is None else agg[k]["mean"] for k in keys)
+
+
 def summarise(per_clip):
     out = {"clips": len(per_clip)}
     def block(rows):

@@ -60,6 +60,7 @@ from gaip_mocap.mocap_data.metrics import global_angle_errors
 
 from .data import read_cache
 from .translation_data import is_holdout, prepare
+from .translation_eval import solved_means
 from .translation_train import predict
 from .translation_export import load_checkpoint
 
@@ -128,12 +129,7 @@ def guard_rises(engine, clips_by_split, keys, absolute=None):
         tm.foot_weight, tm.stride_gain, tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss = w, g, z, k, miss
         tm.zupt_horizon_s = h
         for split, clips in clips_by_split.items():
-            rows = []
-            for c in clips:
-                sol = engine.solve(c["ori"], c["acc"])
-                m = TM.sequence_metrics(sol.trans, sol.joints, c["joints"], engine.fps)
-                rows.append([np.nan if m[k] is None else m[k] for k in ("drift_pct", "foot_skate_cm_s")])
-            means[(w, g, z, k, miss, h, split)] = _finite_means(np.array(rows, np.float64).reshape(-1, 2))
+            means[(w, g, z, k, miss, h, split)] = np.array(solved_means(engine, clips))
     if absolute is not None:
         absolute.update({key: {sp: tuple(float(x) for x in means[_full(key) + (sp,)]) for sp in clips_by_split}
                          for key in keys})
@@ -141,12 +137,6 @@ def guard_rises(engine, clips_by_split, keys, absolute=None):
     return {key: {sp: tuple(float(x) for x in np.nan_to_num(means[_full(key) + (sp,)]
                                                              - means[_full(key)[:2] + (0.0, 1.0, None, stride_scale.HORIZON_S, sp)]))
                   for sp in clips_by_split} for key in keys}
-
-
-def _finite_means(rows):
-    """Column means over the finite entries of rows (N, K); NaN for a column with none."""
-    ok = np.isfinite(rows)
-    return np.where(ok.any(axis=0), np.where(ok, rows, 0.0).sum(axis=0) / np.maximum(ok.sum(axis=0), 1), np.nan)
 
 
 def _guard_ok(rises, max_rise, absolute=None, skate_ceiling=None):
