@@ -33,7 +33,7 @@ def cycle_rows(engine, clips, realism, halves):
         acc = np.asarray(acc, np.float64)
         true = np.asarray(clip["joints"], np.float64)
         rel = sol.joints - sol.joints[:, :1]
-        lev = ss.levers(np.asarray(ori)[:, [s for s, _ in ss.LEGS]])
+        lev = ss.levers(np.asarray(ori)[:, ss.LEG_SENSORS])
         for f, (sensor, ankle) in enumerate(ss.LEGS):
             world = sol.trans + rel[:, ankle]
             mids = ss.mid_stances(sol.contact[:, f])

@@ -361,7 +361,7 @@ class OnlineStream:
                 trans = root_motion.planted(trans, self.last_contact, self.last_joints, root_joints, tm.low,
                                             tm.high, tm.foot_weight, self.tracker.floor)
             if self.stride is not None:   # as Engine.solve online: from the cycles already over
-                legs = stride_stream._LEG_SENSORS
+                legs = stride_scale.LEG_SENSORS
                 trans = self.stride.step(trans, self.last_joints, self.last_contact, ori[0, op.OUTPUT_INDEX, legs],
                                          acc[0, op.OUTPUT_INDEX, legs])
             if self.level is not None:    # as Engine.solve online

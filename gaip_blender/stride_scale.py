@@ -64,6 +64,7 @@ from .bounded import number_in, positive_up_to
 from .skeleton import REST_OFFSETS
 
 LEGS = ((2, 7), (3, 8))  # (sensor index, ankle joint) of the left and right lower leg; contact columns 0, 1
+LEG_SENSORS = [s for s, _ in LEGS]
 SITE_FRACTION = 0.15
 STANCE_ON, STANCE_OFF = 0.6, 0.4
 STANCE_GAP = 6  # frames
@@ -170,7 +171,7 @@ def take_cycles(trans, joints, contact, ori, acc, fps, gain=1.0, max_miss=None):
     ori (T,6,3,3), acc (T,6,3); gain and max_miss as in _cycle_ratio."""
     trans = np.asarray(trans, np.float64)
     joints = np.asarray(joints, np.float64)
-    lev = levers(np.asarray(ori)[:, [s for s, _ in LEGS]])
+    lev = levers(np.asarray(ori)[:, LEG_SENSORS])
     acc = np.asarray(acc, np.float64)
     rows = []
     for f, (sensor, ankle) in enumerate(LEGS):

@@ -15,13 +15,14 @@ frame stay the fusion's.
 `online_translation` runs the stream over a whole take, so a take solved online and the live stream scale
 alike. A push costs about 30 us (a cycle's update, when one ends, about 100 us more; bench: +0.05 ms at p50).
 """
+import statistics
+
 import numpy as np
 
 from . import stride_scale as ss
 
 CAUSAL_HORIZON_S = 0.75  # seconds; chosen on the online walks of training and HDM05 bd, docs/results.md
 BUFFER_S = 6.0
-_LEG_SENSORS = [s for s, _ in ss.LEGS]
 _ANKLES = [j for _, j in ss.LEGS]
 
 
@@ -114,15 +115,11 @@ class StrideStream:
             self._cycles.append((mid, ratio))
 
     def _factor(self, t):
-        if self._cycles and min(end for end, _ in self._cycles) < t - self.horizon:
-            # a foot's cycle may become known after a later-ending one of the other foot: filter, not pop
-            self._cycles = [c for c in self._cycles if c[0] >= t - self.horizon]
+        # by each cycle's end: a foot's cycle may become known after a later-ending one of the other foot
+        self._cycles = [c for c in self._cycles if c[0] >= t - self.horizon]
         if not self._cycles or not self.strength:
             return 1.0
-        ratios = sorted(r for _, r in self._cycles)
-        n = len(ratios)
-        median = ratios[n // 2] if n % 2 else 0.5 * (ratios[n // 2 - 1] + ratios[n // 2])
-        return 1.0 + self.strength * (median - 1.0)
+        return 1.0 + self.strength * (statistics.median(r for _, r in self._cycles) - 1.0)
 
 
 def online_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0, max_miss=None):
@@ -132,6 +129,6 @@ def online_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0
     if not ss.check_strength(strength) or len(trans) < 2:
         return trans
     stream = StrideStream(fps, strength, gain, max_miss)
-    ori = np.asarray(ori)[:, _LEG_SENSORS]
-    acc = np.asarray(acc, np.float64)[:, _LEG_SENSORS]
+    ori = np.asarray(ori)[:, ss.LEG_SENSORS]
+    acc = np.asarray(acc, np.float64)[:, ss.LEG_SENSORS]
     return np.array([stream.step(trans[t], joints[t], contact[t], ori[t], acc[t]) for t in range(len(trans))])

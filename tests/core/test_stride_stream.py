@@ -48,7 +48,7 @@ def test_the_stream_lengthens_an_under_travelling_walk_once_a_cycle_is_over(monk
 
 def test_frames_with_no_cycle_ended_within_the_horizon_keep_the_fused_steps():
     trans, joints, contact, ori, acc, true_z = synthetic_walk(frames=600)
-    stream, legs = sst.StrideStream(FPS, 1.0), [s for s, _ in ss.LEGS]
+    stream, legs = sst.StrideStream(FPS, 1.0), ss.LEG_SENSORS
     out, recent = [], []
     for t in range(len(trans)):
         out.append(stream.step(trans[t], joints[t], contact[t], ori[t, legs], acc[t, legs]))
@@ -63,7 +63,7 @@ def test_frames_with_no_cycle_ended_within_the_horizon_keep_the_fused_steps():
 def test_a_stream_reset_starts_again():
     trans, joints, contact, ori, acc, _ = synthetic_walk(frames=300)
     stream = sst.StrideStream(FPS, 1.0)
-    legs = [s for s, _ in ss.LEGS]
+    legs = ss.LEG_SENSORS
     run = [stream.step(trans[t], joints[t], contact[t], ori[t, legs], acc[t, legs]) for t in range(len(trans))]
     stream.reset()
     again = [stream.step(trans[t], joints[t], contact[t], ori[t, legs], acc[t, legs]) for t in range(len(trans))]

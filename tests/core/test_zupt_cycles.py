@@ -10,7 +10,7 @@ from test_stride_scale import FPS, synthetic_walk
 
 def test_the_update_displacement_is_the_true_stride_of_the_synthetic_walk():
     trans, joints, contact, ori, acc, true_z = synthetic_walk()
-    lev = ss.levers(ori[:, [s for s, _ in ss.LEGS]])
+    lev = ss.levers(ori[:, ss.LEG_SENSORS])
     t0, t1 = ss.mid_stances(contact[:, 0])[1:3]
     rate = np.stack([ss._rate(lev[:, 0], t, FPS) for t in (t0, t1)])
     disp, miss = Z.update_displacement(lev[t0:t1 + 1, 0], rate, acc[t0:t1 + 1, ss.LEGS[0][0]], FPS)
