@@ -328,24 +328,18 @@ def run(args):
            "bake_10min_translation": 1.0 if parts.get("translation") == "on" else 0.0}
     if tr_fps is not None:
         res["offline_translation_fps"], res["online_pose_only_p99_ms"] = tr_fps, pose_p99
-    if smooth is not None:
-        for key, v in zip(("online_smoothed_p50_ms", "online_smoothed_p99_ms", "online_unsmoothed_p50_ms",
-                           "online_unsmoothed_p99_ms"), smooth):
-            res[key] = v
-    if locked is not None:
-        for key, v in zip(("online_locked_p50_ms", "online_locked_p99_ms", "online_unlocked_p50_ms",
-                           "online_unlocked_p99_ms"), locked):
-            res[key] = v
-    if anchored is not None:
-        for key, v in zip(("online_anchored_p50_ms", "online_anchored_p99_ms", "online_unanchored_p50_ms",
-                           "online_unanchored_p99_ms"), anchored):
-            res[key] = v
-    for share, names in ((strided, ("online_stride_p50_ms", "online_stride_p99_ms", "online_unstrided_p50_ms",
-                                    "online_unstrided_p99_ms")),
-                         (leveled, ("online_leveled_p50_ms", "online_leveled_p99_ms", "online_unleveled_p50_ms",
-                                    "online_unleveled_p99_ms"))):
+    # each setting's share of a push, stream against stream: (p50, p99 on, p50, p99 off), JSON names, printed words
+    shares = [(smooth, "smoothed", "unsmoothed", "output smoothing, pushed in turn",
+               f"smoothed (sigma {engine.smooth:g})"),
+              (locked, "locked", "unlocked", "foot lock, pushed in turn", "locked"),
+              (anchored, "anchored", "unanchored", "sensor anchoring, pushed in turn",
+               f"anchored (strength {engine.anchor:g})"),
+              (strided, "stride", "unstrided", "online stride scaling, in turn", "scaled"),
+              (leveled, "leveled", "unleveled", "step leveling, in turn", "leveled")]
+    for share, with_it, without, _, _ in shares:
         if share is not None:
-            res.update(zip(names, share))
+            res.update(zip((f"online_{with_it}_p50_ms", f"online_{with_it}_p99_ms", f"online_{without}_p50_ms",
+                            f"online_{without}_p99_ms"), share))
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
     if paper is not None:
@@ -359,21 +353,10 @@ def run(args):
         print(f"{'   online with root translation':<34} p99 {p99:.2f} ms = pose + translation graph + fusion "
               f"(pose only: p99 {pose_p99:.2f} ms)")
         print(f"{'   offline with root translation':<34} {tr_fps:>12,.2f} frames/s (engine.solve, as a bake runs it)")
-    if smooth is not None:
-        print(f"{'   output smoothing, pushed in turn':<34} p50 {smooth[0]:.2f} / p99 {smooth[1]:.2f} ms smoothed "
-              f"(sigma {engine.smooth:g}), p50 {smooth[2]:.2f} / p99 {smooth[3]:.2f} ms without")
-    if locked is not None:
-        print(f"{'   foot lock, pushed in turn':<34} p50 {locked[0]:.2f} / p99 {locked[1]:.2f} ms locked, "
-              f"p50 {locked[2]:.2f} / p99 {locked[3]:.2f} ms without")
-    if anchored is not None:
-        print(f"{'   sensor anchoring, pushed in turn':<34} p50 {anchored[0]:.2f} / p99 {anchored[1]:.2f} ms anchored "
-              f"(strength {engine.anchor:g}), p50 {anchored[2]:.2f} / p99 {anchored[3]:.2f} ms without")
-    if strided is not None:
-        print(f"{'   online stride scaling, in turn':<34} p50 {strided[0]:.2f} / p99 {strided[1]:.2f} ms scaled, "
-              f"p50 {strided[2]:.2f} / p99 {strided[3]:.2f} ms without")
-    if leveled is not None:
-        print(f"{'   step leveling, in turn':<34} p50 {leveled[0]:.2f} / p99 {leveled[1]:.2f} ms leveled, "
-              f"p50 {leveled[2]:.2f} / p99 {leveled[3]:.2f} ms without")
+    for share, _, _, label, words in shares:
+        if share is not None:
+            print(f"{'   ' + label:<34} p50 {share[0]:.2f} / p99 {share[1]:.2f} ms {words}, "
+                  f"p50 {share[2]:.2f} / p99 {share[3]:.2f} ms without")
     if tr_fps is None:
         print(f"   (no translation model: {engine.translation_note})")
     print(line("3. keys/s", keys, "", keys_ref, "keyframe_insert"))
