@@ -31,6 +31,7 @@ from .root_motion import DEFAULT_HIGH, FOOT_JOINTS
 MIN_FRAMES = 3   # frames of full contact that make a stance
 RAMP = 6         # frames over which a correction comes in
 MAX_STEP_LIMIT = 1.0  # m: the largest max_step a card may set
+DEFAULT_MAX_STEP_M = 0.1  # m: the max_step of a card that sets a strength without one
 
 
 def check_strength(strength):

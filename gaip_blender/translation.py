@@ -9,8 +9,8 @@ the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, `
 `zupt_max_miss`, m/s, no gate when absent, `zupt_horizon_s`, how far from a frame the cycles it is scaled
 by may lie offline, stride_scale.HORIZON_S when absent, and `zupt_online`, whether online solves and the live stream
 scale too, from the cycles already known, gaip_blender.stride_stream; false when absent), `level_strength`,
-gaip_blender.step_level's strength, 0 (off) when absent, with its `level_max_step_m`, LEVEL_MAX_STEP_M when
-absent, and
+gaip_blender.step_level's strength, 0 (off) when absent, with its `level_max_step_m`,
+step_level.DEFAULT_MAX_STEP_M when absent, and
 `joints_sigma`: the Gaussian, in frames, that the pose graph's joints are smoothed with along time before
 they reach this graph (0 or absent: as they are). The network learnt its contacts from joints solved from clean sensors; under real
 sensor noise the pose graph's joints jitter from frame to frame, and the contact head, which reads their
@@ -31,6 +31,7 @@ from .errors import ModelError
 from .model_card import default_card_path, verify_model
 from .output_smoothing import check_sigma, smooth_along_time
 from .root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
+from .step_level import DEFAULT_MAX_STEP_M
 from .step_level import check_max_step as check_level_max_step
 from .step_level import check_strength as check_level_strength
 from .stride_scale import HORIZON_S as ZUPT_HORIZON_S
@@ -44,10 +45,17 @@ CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32",
 CONTRACT_OUTPUTS = {"contact": ("float32", (None, None, 2)), "velocity": ("float32", (None, None, 3))}
 CONTRACT = (CONTRACT_INPUTS, CONTRACT_OUTPUTS, tuple(CONTRACT_OUTPUTS))
 CARD_KEY = "translation"
-LEVEL_MAX_STEP_M = 0.1  # m: step_level's max_step when a card sets a strength without one
 MAX_SIGMA = 5.0  # frames (joints_sigma, root_sigma): past 5/3 the taps are cut at the online window's future
 NO_TRANSLATION = "has no translation model: takes are baked in place (the root stays at its rest position)"
 NO_JOINTS = "has no joints output, which the translation model needs: takes are baked in place"
+
+
+def check_fusion_sigma(value):
+    """A card's joints_sigma or root_sigma (frames): output_smoothing.check_sigma, at most MAX_SIGMA."""
+    sigma = check_sigma(value)
+    if sigma > MAX_SIGMA:
+        raise ValueError(f"must be at most {MAX_SIGMA:g} frames, got {sigma:g}")
+    return sigma
 
 
 class TranslationModel:
@@ -71,7 +79,7 @@ class TranslationModel:
                                     ("zupt_max_miss", check_zupt_max_miss, None),
                                     ("zupt_horizon_s", check_zupt_horizon, ZUPT_HORIZON_S),
                                     ("level_strength", check_level_strength, 0.0),
-                                    ("level_max_step_m", check_level_max_step, LEVEL_MAX_STEP_M)):
+                                    ("level_max_step_m", check_level_max_step, DEFAULT_MAX_STEP_M)):
             try:
                 setattr(self, key, check(fusion.get(key, default)))
             except ValueError as err:
@@ -83,13 +91,9 @@ class TranslationModel:
         self.zupt_online = online
         for key in ("joints_sigma", "root_sigma"):   # frames; 0 when absent
             try:
-                value = check_sigma(fusion.get(key, 0.0))
+                setattr(self, key, check_fusion_sigma(fusion.get(key, 0.0)))
             except (TypeError, ValueError) as err:
                 raise ModelError(f"translation card of {self.path}: fusion.{key}: {err}") from None
-            if value > MAX_SIGMA:
-                raise ModelError(f"translation card of {self.path}: fusion.{key} must be at most "
-                                 f"{MAX_SIGMA:g} frames, got {value:g}")
-            setattr(self, key, value)
         self.fps = float(self.card.get("fps", 60))
 
     def run(self, ori, acc, joints):

@@ -42,10 +42,10 @@ import numpy as np
 import torch
 
 from gaip_mocap.gaip_blender.model_card import sha256_file, write_card
-from gaip_mocap.gaip_blender.output_smoothing import check_sigma
-from gaip_mocap.gaip_blender.translation import MAX_SIGMA
+from gaip_mocap.gaip_blender.translation import check_fusion_sigma
 from gaip_mocap.gaip_blender.root_motion import DEFAULT_FOOT_WEIGHT, DEFAULT_HIGH, DEFAULT_LOW, DEFAULT_STRIDE_GAIN
 from gaip_mocap.gaip_blender.sensor_anchor import check_strength
+from gaip_mocap.gaip_blender.step_level import DEFAULT_MAX_STEP_M
 from gaip_mocap.gaip_blender.step_level import check_max_step as level_max_step
 from gaip_mocap.gaip_blender.step_level import check_strength as level_strength
 from gaip_mocap.gaip_blender.stride_scale import check_gain as stride_gain_check
@@ -178,10 +178,11 @@ def main(argv=None):
     ap.add_argument("--level-strength", type=_checked(level_strength), default=0.0, metavar="L",
                     help="step leveling strength 0..1 (gaip_blender.step_level; default 0: off)")
     ap.add_argument("--level-max-step", type=_checked(level_max_step), default=None, metavar="M",
-                    help="with --level-strength: height steps of M m and more are kept (default 0.1)")
-    ap.add_argument("--joints-sigma", type=_sigma_frames, default=0.0, metavar="S",
+                    help="with --level-strength: height steps of M m and more are kept "
+                         f"(default {DEFAULT_MAX_STEP_M:g})")
+    ap.add_argument("--joints-sigma", type=_checked(check_fusion_sigma), default=0.0, metavar="S",
                     help="smooth the joints this graph reads by S frames (gaip_blender.translation; default 0: off)")
-    ap.add_argument("--root-sigma", type=_sigma_frames, default=0.0, metavar="S",
+    ap.add_argument("--root-sigma", type=_checked(check_fusion_sigma), default=0.0, metavar="S",
                     help="smooth the offline root by S frames before the foot lock (default 0: off)")
     ap.add_argument("--chosen-by", default=None,
                     help="how foot_weight, stride_gain and zupt_strength were chosen (for the card)")
@@ -266,13 +267,6 @@ def _checked(check):
         except ValueError as err:
             raise argparse.ArgumentTypeError(str(err)) from None
     return parse
-
-
-def _sigma_frames(value):
-    sigma = check_sigma(value)
-    if sigma > MAX_SIGMA:
-        raise argparse.ArgumentTypeError(f"at most {MAX_SIGMA:g} frames, got {sigma:g}")
-    return sigma
 
 
 def write_and_score(args, out, cfg, extra):
