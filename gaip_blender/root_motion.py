@@ -60,6 +60,14 @@ def above_floor(trans, joints):
     return trans
 
 
+def supporting(contact):
+    """(T,) the supporting foot (the more likely one; the left on a tie) and (T,) its contact probability,
+    of contact (T,2)."""
+    contact = np.asarray(contact, dtype=np.float64).reshape(-1, 2)
+    side = np.argmax(contact, axis=1)
+    return side, contact[np.arange(len(side)), side]
+
+
 def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT_LOW, high=DEFAULT_HIGH,
                    foot_weight=DEFAULT_FOOT_WEIGHT, stride_gain=DEFAULT_STRIDE_GAIN):
     """(T,3) root velocity in m/s. contact (T,2), velocity (T,3), joints (T,24,3); prev_joints (24,3):
@@ -71,12 +79,11 @@ def fused_velocity(contact, velocity, joints, fps, prev_joints=None, low=DEFAULT
     before = np.concatenate([feet[:1] if prev_joints is None else
                              np.asarray(prev_joints, dtype=np.float64)[None, list(FOOT_JOINTS)], feet[:-1]])
     v_feet = -(feet - before) * fps                                              # (T,2,3)
-    side = np.argmax(contact, axis=1)
-    rows = np.arange(len(contact))
-    w = foot_weight * contact_weight(contact[rows, side], low, high)
+    side, prob = supporting(contact)
+    w = foot_weight * contact_weight(prob, low, high)
     if prev_joints is None and len(w):
         w[0] = 0.0
-    return w[:, None] * stride_gain * v_feet[rows, side] + (1.0 - w[:, None]) * velocity
+    return w[:, None] * stride_gain * v_feet[np.arange(len(side)), side] + (1.0 - w[:, None]) * velocity
 
 
 def plant_offset(contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DEFAULT_HIGH,
@@ -85,12 +92,11 @@ def plant_offset(contact, keyed_joints, fused_joints, low=DEFAULT_LOW, high=DEFA
     (the online blend's): it puts the supporting foot of the keyed pose where the fused foot stood, with
     the fusion's own weight, so a planted foot does not slide by their difference. It is an offset per
     frame, not a velocity, so it adds no drift."""
-    contact = np.asarray(contact, dtype=np.float64).reshape(-1, 2)
     keyed = np.asarray(keyed_joints, dtype=np.float64).reshape(-1, 24, 3)
     fused = np.asarray(fused_joints, dtype=np.float64).reshape(-1, 24, 3)
-    rows = np.arange(len(contact))
-    side = np.argmax(contact, axis=1)
-    w = foot_weight * contact_weight(contact[rows, side], low, high)
+    side, prob = supporting(contact)
+    rows = np.arange(len(side))
+    w = foot_weight * contact_weight(prob, low, high)
     foot = np.asarray(FOOT_JOINTS)[side]
     return -w[:, None] * (keyed[rows, foot] - fused[rows, foot])
 

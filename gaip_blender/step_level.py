@@ -26,7 +26,7 @@ untouched. The foot lock after it keeps planted feet on their spots by bending t
 import numpy as np
 
 from .bounded import number_in, positive_up_to
-from .root_motion import DEFAULT_HIGH, FOOT_JOINTS
+from .root_motion import DEFAULT_HIGH, FOOT_JOINTS, supporting
 
 MIN_FRAMES = 3   # frames of full contact that make a stance
 RAMP = 6         # frames over which a correction comes in
@@ -44,16 +44,9 @@ def check_max_step(max_step):
     return positive_up_to(max_step, "step leveling max_step (m)", MAX_STEP_LIMIT)
 
 
-def _support(contact):
-    """(T,) supporting foot (1 where the right is more likely, as the fusion) and (T,) its probability."""
-    contact = np.asarray(contact, np.float64).reshape(-1, 2)
-    side = (contact[:, 1] > contact[:, 0]).astype(int)
-    return side, contact[np.arange(len(side)), side]
-
-
 def stances(contact, high=DEFAULT_HIGH):
     """[(start, stop, foot)] of the take's stances (frames start .. stop-1, foot 0 left / 1 right)."""
-    side, prob = _support(contact)
+    side, prob = supporting(contact)
     key = np.where(prob >= high, side, -1)           # the supporting foot on full-contact frames, else -1
     if not len(key):
         return []
