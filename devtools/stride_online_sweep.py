@@ -4,7 +4,7 @@ and that constant were chosen on.
 
     python -m gaip_mocap.devtools.stride_online_sweep [--model models/gaip.onnx] [--cache cache/corpus_dm]
            [--horizons 0.75,1,1.25,1.5,2.5] [--select train,crosslab_select] [--guard val,crosslab_select]
-           [--max-rise 0.5] [--report holdout,crosslab_report] [--memory-speeds 0.2,0.3,0.4,0.5,0.7,1]
+           [--max-rise 0.5] [--report holdout,crosslab_report]
 
 Every clip (mirrored copies left out) is solved online as a bake or the live stream solves it, with the
 translation card's fusion, first without online scaling and then with it at each horizon. Printed per
@@ -14,11 +14,6 @@ other motion of each --guard split. The choice: the lowest mean over the --selec
 split) among the horizons whose guard drift rises at most --max-rise over no online scaling, and whose guard
 skating does too unless it stays at or under 0 cm/s (translation_fusion's --skate-ceiling 0); none
 qualifying, or none beating no online scaling: off. The --report splits choose nothing.
-
-With --memory-speeds (m/s) the sweep is of the performer's stride memory instead (the card's
-fusion.zupt_memory_speed_m_s, gaip_blender.stride_stream.StrideMemory), with the card's online scaling: every
-clip is solved as a take of its subject's session (models.translation_eval's `session` mode), first without a
-memory (off: the online figures) and then with it from each speed, and chosen by the same rule.
 """
 import argparse
 import sys
@@ -69,8 +64,6 @@ def main(argv=None):
     ap.add_argument("--guard", default="val,crosslab_select")
     ap.add_argument("--max-rise", type=float, default=0.5)
     ap.add_argument("--report", default="holdout,crosslab_report")
-    ap.add_argument("--memory-speeds", default=None, metavar="V,V,...",
-                    help="sweep the stride memory's speed (m/s) in session solves instead of the horizon")
     args = ap.parse_args(argv)
     engine = Engine(args.model, threads=1)
     tm = engine.translation
@@ -78,9 +71,6 @@ def main(argv=None):
         raise SystemExit(f"{args.model}: its translation card sets no stride scaling (fusion.zupt_strength)")
 
     select, report, guard = clip_groups(args.cache, args.select, args.report, args.guard)
-    if args.memory_speeds is not None:
-        return memory_sweep(engine, args.cache, select, report, guard,
-                            [float(v) for v in args.memory_speeds.split(",")], args.max_rise)
     print("| online scaling | " + " | ".join(f"{sp} walks drift" for sp in select) + " | "
           + " | ".join(f"{sp} other drift / skate" for sp in guard) + " | "
           + " | ".join(f"{sp} walks drift (report)" for sp in report) + " |")
@@ -100,48 +90,6 @@ def main(argv=None):
     best = choose(rows, args.max_rise)
     print("chosen: " + ("off (no horizon passes the guards and beats it)" if best is None else
                         f"zupt_online with CAUSAL_HORIZON_S {best:g} s"))
-    return 0
-
-
-def memory_sweep(engine, cache, select, report, guard, speeds, max_rise):
-    """The --memory-speeds sweep: session solves without a memory, then from each speed; prints and chooses.
-    A split's sessions hold all its clips (walks and the rest, mirrored copies and the training split's held-out
-    clips left out), so the memory a walk builds also reaches the other motion; the figures are then those of
-    the walks (select, report) or of the rest (guard)."""
-    from gaip_mocap.gaip_blender.stride_stream import check_memory_speed
-    from gaip_mocap.models.translation_eval import SESSION, row_means, solved_rows
-    tm = engine.translation
-    if not tm.zupt_online:
-        raise SystemExit("the translation card scales no online solve (fusion.zupt_online), so no memory is used")
-    speeds = [check_memory_speed(v) for v in speeds]
-    names = list(dict.fromkeys(list(select) + list(guard) + list(report)))
-    whole = {}
-    for sp in names:
-        walking, _, rest = clip_groups(cache, sp, sp, sp)
-        whole[sp] = walking[sp] + rest[sp]
-    print("| stride memory from | " + " | ".join(f"{sp} walks drift" for sp in select) + " | "
-          + " | ".join(f"{sp} other drift / skate" for sp in guard) + " | "
-          + " | ".join(f"{sp} walks drift (report)" for sp in report) + " |")
-    print("|---" * (1 + len(select) + len(guard) + len(report)) + "|")
-    rows = []
-    for speed in [None] + speeds:
-        tm.zupt_memory_speed_m_s = 0.0 if speed is None else speed
-        by_id = {}
-        for sp, clips in whole.items():
-            by_id[sp] = {c["id"]: r for c, r in zip(clips, solved_rows(engine, clips, SESSION))}
-
-        def means(sp, clips):
-            return row_means([by_id[sp][c["id"]] for c in clips])
-        sel = {sp: means(sp, c)[0] for sp, c in select.items()}
-        grd = {sp: means(sp, c) for sp, c in guard.items()}
-        rep = {sp: means(sp, c)[0] for sp, c in report.items()}
-        rows.append((speed, sel, grd))
-        print(f"| {'off' if speed is None else f'{speed:g} m/s'} | " + " | ".join(f"{v:.2f}" for v in sel.values())
-              + " | " + " | ".join(f"{d:.2f} / {k:+.2f}" for d, k in grd.values()) + " | "
-              + " | ".join(f"{v:.2f}" for v in rep.values()) + " |", flush=True)
-    best = choose(rows, max_rise)
-    print("chosen: " + ("off (no speed passes the guards and beats it)" if best is None else
-                        f"fusion.zupt_memory_speed_m_s {best:g}"))
     return 0
 
 

@@ -128,12 +128,10 @@ class Engine:
 
     # -- whole takes -----------------------------------------------------------------------------
     def solve(self, ori, acc, valid=None, mode="offline", source=None, translation=True, floor=False,
-              joints=True, stride_memory=None):
+              joints=True):
         """source: file name for error messages. translation=False skips the root translation (trans
         None); floor=True keeps the feet at or above the rest pose's floor (root_motion); joints=False
-        leaves Solution.joints None (the pose alone: no forward kinematics spent on joints nobody reads).
-        stride_memory: online, a stride_stream.StrideMemory of the performer's earlier takes, which the
-        solve uses as the live stream does and extends with this take's cycles (None: a fresh one)."""
+        leaves Solution.joints None (the pose alone: no forward kinematics spent on joints nobody reads)."""
         ori, acc, filled = self._prepare(ori, acc, valid, source)
         tm = self.translation if translation else None
         if mode not in ("offline", "online"):
@@ -165,8 +163,7 @@ class Engine:
                                                           tm.zupt_gain, tm.zupt_max_miss, tm.zupt_horizon_s)
                 else:
                     trans = stride_stream.online_translation(trans, keyed, contact, ori, acc, self.fps,
-                                                             tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss,
-                                                             stride_memory, tm.zupt_memory_speed_m_s)
+                                                             tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss)
             if tm.level_strength:
                 if keyed is None:
                     keyed = _keyed_joints(pose, graph_joints)
@@ -194,10 +191,8 @@ class Engine:
     def solve_online(self, ori, acc, valid=None):
         return self.solve(ori, acc, valid, "online", translation=False, joints=False).pose
 
-    def stream(self, translation=True, floor=False, stride_memory=None):
-        """A live stream; stride_memory: the performer's stride_stream.StrideMemory, which it extends (None:
-        a fresh one, kept over the stream's takes)."""
-        return OnlineStream(self, translation, floor, stride_memory)
+    def stream(self, translation=True, floor=False):
+        return OnlineStream(self, translation, floor)
 
     def _prepare(self, ori, acc, valid, source=None):
         ori = np.asarray(ori)
@@ -297,7 +292,7 @@ class OnlineStream:
     the current window is always one contiguous slice, handed to onnxruntime without copying.
     """
 
-    def __init__(self, engine, translation=True, floor=False, stride_memory=None):
+    def __init__(self, engine, translation=True, floor=False):
         self.engine = engine
         self.translation = engine.translation if translation else None
         tm = self.translation
@@ -308,8 +303,7 @@ class OnlineStream:
         self.smooth = StreamSmooth(engine.smooth) if engine.smooth else None
         self.lock = fl.StreamLock() if tm is not None and engine.foot_lock else None
         self.stride = None if tm is None or not (tm.zupt_strength and tm.zupt_online) else \
-            stride_stream.StrideStream(engine.fps, tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss, stride_memory,
-                                       tm.zupt_memory_speed_m_s)
+            stride_stream.StrideStream(engine.fps, tm.zupt_strength, tm.zupt_gain, tm.zupt_max_miss)
         self.level = None if tm is None or not tm.level_strength else \
             step_level.LevelStream(tm.level_strength, tm.level_max_step_m, tm.high)
         w = op.WINDOW

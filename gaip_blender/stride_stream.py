@@ -14,29 +14,15 @@ frame stay the fusion's.
 
 `online_translation` runs the stream over a whole take, so a take solved online and the live stream scale
 alike. A push costs about 30 us (a cycle's update, when one ends, about 100 us more; bench: +0.05 ms at p50).
-
-A performer's memory (`StrideMemory`): a cycle is known a cycle and a half after a walk starts, so each walk
-begins unscaled. How far a performer's strides differ from the pose's is much the same from one walk to the
-next (per cycle on HDM05: 1.19 for one actor, 1.10 and 1.24 for two others, against 1.00 on the training
-walks), so the stream can carry what it measured. With the translation card's `fusion.zupt_memory_speed_m_s`
-set, every cycle the stream keeps also goes into its memory, and a frame with no recent cycle is scaled by the
-memory's median ratio while the fused root is moving: its horizontal speed over the last MOVING_S is at least
-that speed (a slower root, such as standing, turning or dancing on the spot, keeps the fusion's own travel:
-there the memory raised validation's foot skating). The memory outlives a take: the live stream keeps one per
-calibration, and an online solve may be handed one (Engine.solve's `stride_memory`), which it extends.
 """
-import collections
 import statistics
 
 import numpy as np
 
 from . import stride_scale as ss
-from .bounded import number_in
 
 CAUSAL_HORIZON_S = 0.75  # seconds; chosen on the online walks of training and HDM05 bd, docs/results.md
 BUFFER_S = 6.0
-MEMORY_CYCLES = 32   # the most recent kept cycles a memory holds
-MOVING_S = 0.5       # seconds: the window of the root speed that gates the memory
 _ANKLES = [j for _, j in ss.LEGS]
 
 
@@ -47,48 +33,19 @@ class _Foot:
         self.down, self.run, self.up_for, self.last_mid = False, None, 0, None
 
 
-def check_memory_speed(speed):
-    """The memory's gate in [0, 10] m/s as a float (0: no memory), else ValueError."""
-    return number_in(speed, "stride memory speed (m/s, 0: off)", 0.0, 10.0)
-
-
-class StrideMemory:
-    """The ratios of the last MEMORY_CYCLES cycles a performer's streams kept, over takes."""
-
-    def __init__(self, ratios=()):
-        self.ratios = collections.deque((float(r) for r in ratios), maxlen=MEMORY_CYCLES)
-
-    def __len__(self):
-        return len(self.ratios)
-
-    def add(self, ratio):
-        self.ratios.append(float(ratio))
-
-    def ratio(self):
-        """The median ratio, or None when nothing is remembered."""
-        return statistics.median(self.ratios) if self.ratios else None
-
-
 class StrideStream:
-    """step(fused root, keyed joints, contact, lower-leg sensors) -> the scaled root, frame by frame.
-    memory: a StrideMemory the stream adds its cycles to (a new one when None); memory_speed (m/s, 0: off)
-    the root speed from which a frame without a recent cycle takes the memory's ratio. reset() starts a new
-    take and keeps the memory."""
+    """step(fused root, keyed joints, contact, lower-leg sensors) -> the scaled root, frame by frame."""
 
-    def __init__(self, fps, strength, gain=1.0, max_miss=None, memory=None, memory_speed=0.0):
+    def __init__(self, fps, strength, gain=1.0, max_miss=None):
         self.fps = float(fps)
         self.strength = ss.check_strength(strength)
         self.gain = ss.check_gain(gain)
         self.max_miss = ss.check_max_miss(max_miss)
-        self.memory = StrideMemory() if memory is None else memory
-        self.memory_speed = check_memory_speed(memory_speed)
         self.size = int(round(BUFFER_S * self.fps))
         self.horizon = CAUSAL_HORIZON_S * self.fps
-        self.moving = int(round(MOVING_S * self.fps))
         self.reset()
 
     def reset(self):
-        self._root = np.zeros((self.size, 3))
         self._lever = np.zeros((self.size, 2, 3))
         self._acc = np.zeros((self.size, 2, 3))
         self._ankle = np.zeros((self.size, 2, 3))
@@ -105,7 +62,6 @@ class StrideStream:
         self.t += 1
         t, slot = self.t, self.t % self.size
         trans = np.asarray(trans, np.float64)
-        self._root[slot] = trans
         self._lever[slot] = np.einsum("lij,lj->li", np.asarray(shank_ori, np.float64), ss.SHINS)
         self._acc[slot] = shank_acc
         self._ankle[slot] = trans + np.asarray(joints, np.float64)[_ANKLES]
@@ -157,36 +113,22 @@ class StrideStream:
                                 self.gain, self.max_miss)
         if ratio is not None:
             self._cycles.append((mid, ratio))
-            self.memory.add(ratio)
 
     def _factor(self, t):
         # by each cycle's end: a foot's cycle may become known after a later-ending one of the other foot
         self._cycles = [c for c in self._cycles if c[0] >= t - self.horizon]
-        if not self.strength:
+        if not self._cycles or not self.strength:
             return 1.0
-        if self._cycles:
-            ratio = statistics.median(r for _, r in self._cycles)
-        elif self.memory_speed and self.memory and t >= self.moving and self._speed(t) >= self.memory_speed:
-            ratio = self.memory.ratio()
-        else:
-            return 1.0
-        return 1.0 + self.strength * (ratio - 1.0)
-
-    def _speed(self, t):
-        """The fused root's horizontal speed (m/s) over the last MOVING_S."""
-        step = self._root[t % self.size] - self._root[(t - self.moving) % self.size]
-        return float(np.hypot(step[0], step[2])) * self.fps / self.moving
+        return 1.0 + self.strength * (statistics.median(r for _, r in self._cycles) - 1.0)
 
 
-def online_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0, max_miss=None, memory=None,
-                       memory_speed=0.0):
+def online_translation(trans, joints, contact, ori, acc, fps, strength, gain=1.0, max_miss=None):
     """A take's fused root (T,3) scaled as the live stream scales it (StrideStream over every frame); joints
-    (T,24,3) the keyed pose's root-relative joints, contact (T,2), ori (T,6,3,3), acc (T,6,3); memory and
-    memory_speed as StrideStream's (the take's cycles are added to memory)."""
+    (T,24,3) the keyed pose's root-relative joints, contact (T,2), ori (T,6,3,3), acc (T,6,3)."""
     trans = np.asarray(trans, np.float64)
     if not ss.check_strength(strength) or len(trans) < 2:
         return trans
-    stream = StrideStream(fps, strength, gain, max_miss, memory, memory_speed)
+    stream = StrideStream(fps, strength, gain, max_miss)
     ori = np.asarray(ori)[:, ss.LEG_SENSORS]
     acc = np.asarray(acc, np.float64)[:, ss.LEG_SENSORS]
     return np.array([stream.step(trans[t], joints[t], contact[t], ori[t], acc[t]) for t in range(len(trans))])

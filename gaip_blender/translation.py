@@ -8,9 +8,7 @@ the fusion settings of gaip_blender.root_motion (`low`, `high`, `foot_weight`, `
 `zupt_strength`, gaip_blender.stride_scale's strength, 0 (off) when absent, with its `zupt_gain`, 1 when absent,
 `zupt_max_miss`, m/s, no gate when absent, `zupt_horizon_s`, how far from a frame the cycles it is scaled
 by may lie offline, stride_scale.HORIZON_S when absent, and `zupt_online`, whether online solves and the live stream
-scale too, from the cycles already known, gaip_blender.stride_stream; false when absent, and
-`zupt_memory_speed_m_s`, the root speed from which they scale by the performer's earlier cycles where no recent
-one is known, stride_stream.StrideMemory; 0 (off) when absent), `level_strength`,
+scale too, from the cycles already known, gaip_blender.stride_stream; false when absent), `level_strength`,
 gaip_blender.step_level's strength, 0 (off) when absent, with its `level_max_step_m`,
 step_level.DEFAULT_MAX_STEP_M when absent, and
 `joints_sigma`: the Gaussian, in frames, that the pose graph's joints are smoothed with along time before
@@ -41,7 +39,6 @@ from .stride_scale import check_gain as check_zupt_gain
 from .stride_scale import check_horizon as check_zupt_horizon
 from .stride_scale import check_max_miss as check_zupt_max_miss
 from .stride_scale import check_strength as check_zupt_strength
-from .stride_stream import check_memory_speed as check_zupt_memory_speed
 
 CONTRACT_INPUTS = {"ori": ("float32", (None, None, 6, 3, 3)), "acc": ("float32", (None, None, 6, 3)),
                    "joints": ("float32", (None, None, 24, 3))}
@@ -81,7 +78,6 @@ class TranslationModel:
         for key, check, default in (("zupt_strength", check_zupt_strength, 0.0), ("zupt_gain", check_zupt_gain, 1.0),
                                     ("zupt_max_miss", check_zupt_max_miss, None),
                                     ("zupt_horizon_s", check_zupt_horizon, ZUPT_HORIZON_S),
-                                    ("zupt_memory_speed_m_s", check_zupt_memory_speed, 0.0),
                                     ("level_strength", check_level_strength, 0.0),
                                     ("level_max_step_m", check_level_max_step, DEFAULT_MAX_STEP_M)):
             try:

@@ -17,10 +17,7 @@ output smoothing, sigma in frames (default the engine's; 0: off); the keyed join
 skating, are the smoothed ones, as in a bake. --foot-lock (default on, as in a bake): the legs the foot lock
 keys (gaip_blender.foot_lock); off scores the feet as the pose has them. --foot-weight, --stride-gain and
 --joints-sigma (the Gaussian the translation graph's joints are smoothed with, gaip_blender.translation)
-override the translation card's values, as experiments. `--modes` may add `session`: online, with each
-subject's clips in file order taken as the takes of one live session, so that a clip's stride scaling may
-start from the subject's earlier clips (gaip_blender.stride_stream.StrideMemory; the translation card's
-`fusion.zupt_memory_speed_m_s`); its summary sits beside the others under the key "session".
+override the translation card's values, as experiments.
 """
 import argparse
 import json
@@ -42,9 +39,6 @@ SPLITS = ("val", "holdout", "crosslab")
 METHODS = ("estimate",) + TM.BASELINES
 # a reference, not a method: the ground truth's own planted feet (mocap_data.root_truth.planted_truth)
 REFERENCE = "planted_truth"
-# online, each subject's clips in file order as the takes of one live session: each is handed the stride
-# memory (gaip_blender.stride_stream.StrideMemory) of the subject's clips before it
-SESSION = "session"
 
 
 def split_clips(cache, split):
@@ -65,10 +59,9 @@ def imu_of(clip, realism=None, seed=0):
     return ori.astype(np.float32), acc.astype(np.float32)
 
 
-def score_clip(engine, clip, mode, realism=None, stride_memory=None):
-    """mode: offline, online, or session (online, handed stride_memory: the performer's earlier takes)."""
+def score_clip(engine, clip, mode, realism=None):
     ori, acc = imu_of(clip, realism)
-    sol = engine.solve(ori, acc, mode="online" if mode == SESSION else mode, stride_memory=stride_memory)
+    sol = engine.solve(ori, acc, mode=mode)
     m = TM.with_baselines(sol.trans, sol.joints, acc, clip["joints"], engine.fps)
     true = np.asarray(clip["joints"], np.float64)
     m[REFERENCE] = TM.root_errors(planted_truth(true, engine.fps), true[:, 0], engine.fps)
@@ -77,28 +70,14 @@ def score_clip(engine, clip, mode, realism=None, stride_memory=None):
 
 
 def solved_means(engine, clips, mode="offline", keys=("drift_pct", "foot_skate_cm_s"), extra=None):
-    """(mean of each key, NaN where no clip has it) of the clips solved by engine in `mode` (or SESSION) from their cache
+    """(mean of each key, NaN where no clip has it) of the clips solved by engine in `mode` from their cache
     IMUs and scored by translation_metrics.sequence_metrics; the means are aggregate's, over the clips that have
     the figure. extra(clip, solution) -> {key: value or None}: more figures of the same solve."""
-    return row_means(solved_rows(engine, clips, mode, extra), keys)
-
-
-def solved_rows(engine, clips, mode="offline", extra=None):
-    """translation_metrics.sequence_metrics of each clip (in the clips' order) solved by engine in `mode` (or
-    SESSION, the clips taken as sessions: session_order) from their cache IMUs; extra as solved_means'."""
-    rows = [None] * len(clips)
-    order = session_order(clips) if mode == SESSION else [(i, None) for i in range(len(clips))]
-    for i, memory in order:
-        clip = clips[i]
-        sol = engine.solve(clip["ori"], clip["acc"], mode="online" if mode == SESSION else mode,
-                           stride_memory=memory)
+    rows = []
+    for clip in clips:
+        sol = engine.solve(clip["ori"], clip["acc"], mode=mode)
         row = TM.sequence_metrics(sol.trans, sol.joints, clip["joints"], engine.fps)
-        rows[i] = row if extra is None else {**row, **extra(clip, sol)}
-    return rows
-
-
-def row_means(rows, keys=("drift_pct", "foot_skate_cm_s")):
-    """(translation_metrics.aggregate's mean of each key over rows, NaN where no row has it)."""
+        rows.append(row if extra is None else {**row, **extra(clip, sol)})
     agg = TM.aggregate(rows, keys)
     return tuple(float("nan") if agg[k] is None else agg[k]["mean"] for k in keys)
 
@@ -143,33 +122,11 @@ def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("of
         clips = split_clips(cache, split)
         res[split] = {}
         for mode in modes:
-            rows = session_rows(engine, clips, realism) if mode == SESSION else \
-                [score_clip(engine, c, mode, realism) for c in clips]
+            rows = [score_clip(engine, c, mode, realism) for c in clips]
             if per_clip is not None:
                 per_clip += [{"split": split, "mode": mode, **r} for r in rows]
             res[split][mode] = summarise(rows)
     return res
-
-
-def session_order(clips):
-    """[(index into clips, its StrideMemory)] in session order: every subject's clips in file order, sharing one
-    memory. A clip without a known subject (none, or a corpus's `...:unlabelled`) is a session of its own."""
-    from gaip_mocap.gaip_blender.stride_stream import StrideMemory
-    memories, out = {}, []
-    for i in sorted(range(len(clips)), key=lambda i: (str(clips[i].get("subject")), str(clips[i].get("file")),
-                                                      str(clips[i].get("id")))):
-        subject = clips[i].get("subject")
-        known = bool(subject) and not str(subject).endswith(":unlabelled")
-        out.append((i, memories.setdefault(subject, StrideMemory()) if known else StrideMemory()))
-    return out
-
-
-def session_rows(engine, clips, realism=None):
-    """score_clip's rows, in the clips' order, of the clips solved as sessions (session_order)."""
-    rows = [None] * len(clips)
-    for i, memory in session_order(clips):
-        rows[i] = score_clip(engine, clips[i], SESSION, realism, memory)
-    return rows
 
 
 def _cell(agg, key):
@@ -201,7 +158,7 @@ def main(argv=None):
     ap.add_argument("--translation", default=None, help="translation .onnx (default: the one the pose card names)")
     ap.add_argument("--cache", default="cache/corpus")
     ap.add_argument("--splits", default=",".join(SPLITS))
-    ap.add_argument("--modes", default="offline,online", help="offline, online, session (comma-separated)")
+    ap.add_argument("--modes", default="offline,online")
     ap.add_argument("--noise", default="none")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--markdown", action="store_true")

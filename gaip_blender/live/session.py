@@ -27,7 +27,6 @@ from ..calibration import DEFAULT_HELD, Calibration, Limits
 from ..devices.rig import Rig
 from ..errors import GaipError, InputError
 from ..skeleton import IMU_NAMES
-from ..stride_stream import StrideMemory
 from ..takefile import EXTENSION, TakeWriter
 from .wizard import CalibrationWizard
 
@@ -88,7 +87,6 @@ class LiveSession:
         self._engine_thread = None
         self._stream = None
         self._stream_cal = None
-        self._stride_memory = StrideMemory()   # the performer's strides, kept over stream restarts and takes
         self._stream_first = 0
         # optional callable(pose (24,3,3)) -> anything, run in the engine thread (e.g. the Blender
         # layer's bone quaternions, so the main thread only copies numbers into the armature)
@@ -378,9 +376,7 @@ class LiveSession:
             return
         t0 = time.perf_counter()
         if self._stream is None or cal is not self._stream_cal:
-            if cal is not self._stream_cal:     # a new calibration may be a new performer: strides from scratch
-                self._stride_memory = StrideMemory()
-            self._stream = self.engine.stream(floor=self.floor, stride_memory=self._stride_memory)
+            self._stream = self.engine.stream(floor=self.floor)
             if getattr(self._stream, "tracker", None) is not None and self._latest_trans is not None:
                 self._stream.tracker.origin = self._latest_trans   # a restart continues where the root was
             self._stream_cal = cal
