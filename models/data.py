@@ -77,11 +77,17 @@ def prepare(clip):
 class WindowSampler:
     """Windows of `window` frames every `step` frames (plus one flush with each clip's end), shuffled
     per epoch from (seed, epoch); state() / load_state() make it resumable. augment: a
-    models.augment.Augment (or None): each window's effects are drawn from (seed, epoch, position)."""
+    models.augment.Augment (or None): each window's effects are drawn from (seed, epoch, position).
+    workers: processes that build the augmented windows (0: this process). A batch is the same either
+    way, since each window's generator depends on its position alone; they pay where the model step is
+    fast (a GPU): one augmented batch of 256 x 128 frames takes about 1.3 s on one core here."""
 
-    def __init__(self, clips, window, step, batch, seed, augment=None):
+    def __init__(self, clips, window, step, batch, seed, augment=None, workers=0):
         self.clips, self.window, self.batch, self.seed = clips, window, batch, seed
         self.augment = augment
+        self._pool = None
+        if augment is not None and int(workers) > 0:
+            self._pool = _window_pool(clips, int(workers))
         self.index = []
         for c, clip in enumerate(clips):
             n = len(clip["ori"])
@@ -118,11 +124,40 @@ class WindowSampler:
         return collate(self.clips, pick, self.window)
 
     def _augmented(self, pick, first):
-        from .augment import augmented_window, window_rng
-        wins = [augmented_window(self.clips[c], s, self.window, self.augment,
-                                 window_rng(self.seed, self.epoch, first + i))[0]
-                for i, (c, s) in enumerate(pick)]
+        jobs = [(c, s, self.window, self.augment, self.seed, self.epoch, first + i) for i, (c, s) in enumerate(pick)]
+        if self._pool is None:
+            wins = [_window_job(job, self.clips) for job in jobs]
+        else:
+            wins = self._pool.map(_window_job, jobs, chunksize=max(1, len(jobs) // (4 * self._pool._processes)))
         return {k: torch.from_numpy(np.stack([w[k] for w in wins])) for k in KEYS}
+
+    def close(self):
+        """Stop the worker processes (a no-op without them)."""
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool = None
+
+
+_POOL_CLIPS = None   # the clips a forked worker reads (inherited, never pickled)
+
+
+def _window_job(job, clips=None):
+    from .augment import augmented_window, window_rng
+    c, s, window, augment, seed, epoch, index = job
+    clips = _POOL_CLIPS if clips is None else clips
+    return augmented_window(clips[c], s, window, augment, window_rng(seed, epoch, index))[0]
+
+
+def _window_pool(clips, workers):
+    """A pool of forked processes that see `clips`: forked, so the corpus is shared, not copied through
+    pipes. Made before the model reaches a GPU, which a forked child must not touch."""
+    import atexit
+    import multiprocessing
+    global _POOL_CLIPS
+    _POOL_CLIPS = clips
+    pool = multiprocessing.get_context("fork").Pool(workers)
+    atexit.register(pool.terminate)
+    return pool
 
 
 KEYS = ("ori", "acc", "rel_rot", "rel_pos")

@@ -378,7 +378,8 @@ def _train(argv=None):
     dc = cfg["data"]
     from .augment import Augment
     augment = Augment.from_config(cfg.get("augment"))
-    sampler = WindowSampler(train_clips, dc["window"], dc["step"], dc["batch"], cfg["seed"], augment=augment)
+    sampler = WindowSampler(train_clips, dc["window"], dc["step"], dc["batch"], cfg["seed"], augment=augment,
+                            workers=int(dc.get("workers", 0)))
     vb = val_windows(val_clips, dc.get("val_window", 256), dc.get("val_max_windows", 64))
     frames = sum(len(c["ori"]) for c in train_clips)
     print(f"[{cfg['name']}] data {data_src}: {len(train_clips)} train clips, {frames} frames "
@@ -425,6 +426,11 @@ def _train(argv=None):
         restore_run_folder(st, out_dir, cfg)
         print(f"[{cfg['name']}] resumed from {st_path} at step {step}", flush=True)
     elif tc.get("init_from"):       # a fresh run that starts from a checkpoint's weights (models.recover)
+        if not Path(tc["init_from"]).is_file():
+            raise SystemExit(f"[{cfg['name']}] train.init_from {tc['init_from']} does not exist. A finished experiment's "
+                             "state may be in git history only: `git log --oneline -- {0}` finds the commits, and "
+                             "`git checkout <commit> -- {0}` restores it (models/README.md, \"Finished experiments' "
+                             "states\")".format(tc["init_from"]))
         init = torch.load(tc["init_from"], map_location=dev, weights_only=False)
         model.load_state_dict(init["model"])
         if disc is not None and init.get("disc") is not None:

@@ -2,6 +2,12 @@
 
   python -m gaip_blender corpus build --root ../shared/data/mocap --out CACHE [--mirror] [--include-deepmimic]
   python -m gaip_blender corpus info CACHE
+  python -m gaip_blender corpus pack CACHE --out PACK.npz
+  python -m gaip_blender corpus unpack PACK.npz --out CACHE
+
+pack and unpack carry a cache to a machine without the mocap folder (mocap_data.corpus_pack): the pack holds
+each clip's pose and root translation (about 34 MB for the whole corpus, against over 200 MB of cache) and
+unpacking synthesises the rest again.
 
 Clips whose knees or elbows do not bend about SMPL's axes (the anatomy verdict of `retarget-check`)
 are left out of training; the build lists them and the manifest keeps them under "anatomy_excluded".
@@ -29,6 +35,12 @@ def add_arguments(parser):
     b.add_argument("--every", type=int, default=10, help="progress line every N clips (default 10)")
     i = sub.add_parser("info", help="print clips, frames, minutes and subjects per split")
     i.add_argument("cache", type=Path)
+    p = sub.add_parser("pack", help="write CACHE's poses and root translations into one compressed file")
+    p.add_argument("cache", type=Path)
+    p.add_argument("--out", required=True, type=Path, help="the pack (.npz)")
+    u = sub.add_parser("unpack", help="rebuild a cache from a pack (into a folder with no cache)")
+    u.add_argument("pack", type=Path)
+    u.add_argument("--out", required=True, type=Path, help="cache folder to create")
 
 
 def _print_totals(manifest):
@@ -52,6 +64,20 @@ def run(args):
         print(f"{len(manifest.get('skipped', []))} files skipped; code version {manifest.get('code_version')}")
         if manifest.get("anatomy_excluded"):
             print(f"{len(manifest['anatomy_excluded'])} clips left out of training (anatomy)")
+        return 0
+    if args.action in ("pack", "unpack"):
+        from gaip_mocap.mocap_data import corpus_pack
+        t0 = time.monotonic()
+        if args.action == "pack":
+            res = corpus_pack.pack(args.cache, args.out)
+            print(f"corpus pack {args.out}: {res['clips']} clips, {res['frames']} frames, {res['bytes'] / 1e6:.1f} MB, "
+                  f"in {time.monotonic() - t0:.1f} s; unpacked again, the checked clips differ from the cache by at "
+                  f"most {res['max_acc_diff']:.2g} m/s^2 (acc) and {res['max_ori_diff']:.2g} (ori)")
+            return 0
+        manifest = corpus_pack.unpack(args.pack, args.out)
+        print(f"corpus cache {args.out} from {args.pack} in {time.monotonic() - t0:.1f} s "
+              f"(built {manifest.get('built')}); {_size(args.out) / 1e6:.1f} MB on disk")
+        _print_totals(manifest)
         return 0
     try:
         from gaip_mocap.mocap_data import motion  # noqa: F401

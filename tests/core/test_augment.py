@@ -136,6 +136,27 @@ def test_sampler_windows_are_reproducible_across_a_resume():
     assert any(not torch.equal(plain[k], first[0][k]) for k in plain)    # augmentation did something
 
 
+def test_sampler_workers_build_the_same_batches():
+    """data.workers: forked processes build the augmented windows; each window's effects depend on its
+    position alone, so the batches are the ones one process builds, across epochs and a resume."""
+    clips = [prepare(c) for c in (synthetic_clip(200, np.random.default_rng(i)) for i in range(2))]
+    aug = _aug(p=0.7)
+    one = WindowSampler(clips, 48, 24, 3, 9, augment=aug)
+    many = WindowSampler(clips, 48, 24, 3, 9, augment=aug, workers=2)
+    try:
+        for _ in range(6):                           # 16 windows, 3 a batch: past an epoch's end
+            a, b = one.next(), many.next()
+            assert all(torch.equal(a[k], b[k]) for k in a)
+        resumed = WindowSampler(clips, 48, 24, 3, 9, augment=aug, workers=2)
+        resumed.load_state(many.state())
+        a, b = one.next(), resumed.next()
+        assert all(torch.equal(a[k], b[k]) for k in a) and one.epoch == resumed.epoch == 1
+        resumed.close()
+    finally:
+        many.close()
+    assert many._pool is None
+
+
 AUG_SET = ["--set", "augment.realism=light", "--set", "augment.time_warp=[0.8,1.25]",
            "--set", "augment.body_scale=0.1", "--set", "augment.p=0.5"]
 

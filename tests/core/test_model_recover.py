@@ -73,3 +73,13 @@ def test_init_from_starts_a_run_from_the_checkpoint(tmp_path, clips):
     for k, v in reg.state_dict().items():
         assert torch.equal(st["model"][k], v), k
     assert np.isfinite(sum(float(v.float().abs().sum()) for v in st["model"].values()))
+
+
+def test_a_missing_init_from_says_where_such_states_went(tmp_path):
+    missing = tmp_path / "models" / "checkpoints" / "gone.pt"
+    with pytest.raises(SystemExit) as err:
+        main(["--config", "models/configs/tiny.json", "--synthetic", "2", "--out", str(tmp_path / "run"), "--steps", "0",
+              "--set", f"train.init_from={missing}"])
+    text = str(err.value)
+    assert str(missing) in text and "does not exist" in text and f"git checkout <commit> -- {missing}" in text
+    assert not (tmp_path / "run" / "last.pt").exists()
