@@ -33,11 +33,13 @@ def load_skeleton(path):
     try:
         parents = np.array(doc["parent"], dtype=int)
         offsets = np.array(doc["offset"], dtype=np.float64)
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):   # OverflowError: an infinite parent index
         raise InputError("skeleton.json needs 'parent' (list of ints) and 'offset' (list of xyz)",
                          path=path) from None
     if parents.shape != (len(NAMES),) or offsets.shape != (len(NAMES), 3):
         raise InputError(f"expected {len(NAMES)} joints in 'parent' and 'offset'", path=path)
+    if not np.isfinite(offsets).all():
+        raise InputError("'offset' holds a value that is not a finite number", path=path, field="offset")
     if parents[0] != -1 or any(not (0 <= p < j) for j, p in enumerate(parents[1:], 1)):
         raise InputError("'parent' must list parents before children, root first", path=path, field="parent")
     return parents, offsets

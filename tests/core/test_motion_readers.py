@@ -129,6 +129,22 @@ def test_expmap_reader_and_errors(tmp_path):
     assert "line 6" in str(exc.value) and "frame 5" in str(exc.value)
 
 
+def test_expmap_skeleton_refuses_non_finite_numbers(tmp_path):
+    """An infinite parent index (JSON 1e999) once escaped as OverflowError (a fuzz finding); an infinite or
+    NaN offset would have passed into the forward kinematics."""
+    import json
+    from gaip_mocap.mocap_data.motion.expmap import load_skeleton
+    doc = json.loads((FIX / "expmap" / "skeleton.json").read_text())
+    for field, value in (("parent", "1e999"), ("offset", "1e999"), ("offset", "NaN")):
+        bad = json.loads(json.dumps(doc))
+        bad[field][3] = [0, 0, "X"] if field == "offset" else "X"
+        path = tmp_path / f"{field}_{value}.json"
+        path.write_text(json.dumps(bad).replace('"X"', value))
+        with pytest.raises(InputError) as exc:
+            load_skeleton(path)
+        assert path.name in str(exc.value) and (field == "parent" or "'offset'" in str(exc.value))
+
+
 def test_true_fps_and_clip_info():
     assert true_fps(CORPUS / "cmu-daz" / "salsa" / "01.bvh", 120.0) == 60.0
     assert true_fps(CORPUS / "cmu-daz" / "indian" / "04.bvh", 120.0) == 120.0
