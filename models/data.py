@@ -78,14 +78,15 @@ class WindowSampler:
     """Windows of `window` frames every `step` frames (plus one flush with each clip's end), shuffled
     per epoch from (seed, epoch); state() / load_state() make it resumable. augment: a
     models.augment.Augment (or None): each window's effects are drawn from (seed, epoch, position).
-    workers: processes that build the augmented windows (0: this process). A batch is the same either
-    way, since each window's generator depends on its position alone; they pay where the model step is
-    fast (a GPU): one augmented batch of 256 x 128 frames takes about 1.3 s on one core here."""
+    workers: processes that build the augmented windows (0: this process), one batch ahead of the caller,
+    so the building overlaps the training step. A batch is the same either way, since each window's
+    generator depends on its position alone. One augmented batch of 256 x 128 frames takes about 1.3 s on
+    one core here: on a GPU that would bound the step rate, and on a CPU it is a share of the step."""
 
     def __init__(self, clips, window, step, batch, seed, augment=None, workers=0):
         self.clips, self.window, self.batch, self.seed = clips, window, batch, seed
         self.augment = augment
-        self._pool = None
+        self._pool, self._ahead = None, None   # _ahead: (the batch being built, the state before it)
         if augment is not None and int(workers) > 0:
             self._pool = _window_pool(clips, int(workers))
         self.index = []
@@ -106,36 +107,59 @@ class WindowSampler:
         self.order = np.random.default_rng([self.seed, self.epoch]).permutation(len(self.index))
 
     def state(self):
+        """The position of the next batch next() returns (one being built ahead by the workers included)."""
+        if self._ahead is not None:
+            return dict(self._ahead[1])
         return {"epoch": self.epoch, "pos": self.pos}
 
     def load_state(self, st):
+        self._ahead = None     # a batch built ahead from the old position is dropped
         self.epoch, self.pos = st["epoch"], st["pos"]
         self._perm()
 
-    def next(self):
+    def _take(self):
+        """(the next batch's windows, its position in its epoch, the sampler's state before it); advances."""
+        before = {"epoch": self.epoch, "pos": self.pos}
         if self.pos + self.batch > len(self.order):
             self.epoch, self.pos = self.epoch + 1, 0
             self._perm()
         pick = [self.index[i] for i in self.order[self.pos:self.pos + self.batch]]
         first = self.pos
         self.pos += self.batch
-        if self.augment is not None:
-            return self._augmented(pick, first)
-        return collate(self.clips, pick, self.window)
+        return pick, first, before
 
-    def _augmented(self, pick, first):
-        jobs = [(c, s, self.window, self.augment, self.seed, self.epoch, first + i) for i, (c, s) in enumerate(pick)]
+    def next(self):
+        if self.augment is None:
+            pick, _, _ = self._take()
+            return collate(self.clips, pick, self.window)
         if self._pool is None:
-            wins = [_window_job(job, self.clips) for job in jobs]
-        else:
-            wins = self._pool.map(_window_job, jobs, chunksize=max(1, len(jobs) // (4 * self._pool._processes)))
+            pick, first, _ = self._take()
+            return self._stacked([_window_job(job, self.clips) for job in self._jobs(pick, first)])
+        # with workers, the next batch is built while the caller trains on this one
+        if self._ahead is None:
+            self._ahead = self._submit()
+        pending, _ = self._ahead
+        self._ahead = self._submit()
+        return self._stacked(pending.get())
+
+    def _jobs(self, pick, first):
+        return [(c, s, self.window, self.augment, self.seed, self.epoch, first + i) for i, (c, s) in enumerate(pick)]
+
+    def _submit(self):
+        pick, first, before = self._take()
+        jobs = self._jobs(pick, first)
+        chunk = max(1, len(jobs) // (4 * self._pool._processes))
+        return self._pool.map_async(_window_job, jobs, chunksize=chunk), before
+
+    @staticmethod
+    def _stacked(wins):
         return {k: torch.from_numpy(np.stack([w[k] for w in wins])) for k in KEYS}
 
     def close(self):
         """Stop the worker processes (a no-op without them)."""
         if self._pool is not None:
             self._pool.terminate()
-            self._pool = None
+            self._pool, self._ahead = None, None
 
 
 _POOL_CLIPS = None   # the clips a forked worker reads (inherited, never pickled)

@@ -137,8 +137,9 @@ def test_sampler_windows_are_reproducible_across_a_resume():
 
 
 def test_sampler_workers_build_the_same_batches():
-    """data.workers: forked processes build the augmented windows; each window's effects depend on its
-    position alone, so the batches are the ones one process builds, across epochs and a resume."""
+    """data.workers: forked processes build the augmented windows, a batch ahead; each window's effects
+    depend on its position alone, so the batches are the ones one process builds, across epochs and a
+    resume."""
     clips = [prepare(c) for c in (synthetic_clip(200, np.random.default_rng(i)) for i in range(2))]
     aug = _aug(p=0.7)
     one = WindowSampler(clips, 48, 24, 3, 9, augment=aug)
@@ -147,6 +148,7 @@ def test_sampler_workers_build_the_same_batches():
         for _ in range(6):                           # 16 windows, 3 a batch: past an epoch's end
             a, b = one.next(), many.next()
             assert all(torch.equal(a[k], b[k]) for k in a)
+            assert many.state() == one.state()       # the batch built ahead is not counted as taken
         resumed = WindowSampler(clips, 48, 24, 3, 9, augment=aug, workers=2)
         resumed.load_state(many.state())
         a, b = one.next(), resumed.next()
