@@ -246,6 +246,13 @@ def load_clips(cache, split=None, mirror=False):
     return clips
 
 
+def write_manifest(cache, manifest):
+    """CACHE/manifest.json, replaced whole (a reader never sees half of it)."""
+    tmp = Path(cache) / "manifest.json.tmp"
+    tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+    os.replace(tmp, Path(cache) / "manifest.json")
+
+
 def _save_npz(path, arrays):
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **arrays)
@@ -346,9 +353,7 @@ def build_corpus(root, out, mirror=False, include_deepmimic=False, loader=None, 
                 "mirror": bool(mirror), "include_deepmimic": bool(include_deepmimic),
                 "built": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "clips": clips, "skipped": skipped,
                 "anatomy_excluded": excluded, "totals": totals(clips)}
-    tmp = out / "manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
-    os.replace(tmp, out / "manifest.json")
+    write_manifest(out, manifest)
     manifest["_stats"] = {"built": built, "reused": reused, "failed": failures, "skipped": len(skipped)}
     return manifest
 

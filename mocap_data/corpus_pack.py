@@ -24,7 +24,7 @@ import numpy as np
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
-from .corpus import ARRAYS, clip_arrays, load_clip, read_manifest, totals
+from .corpus import ARRAYS, _save_npz, clip_arrays, load_clip, read_manifest, totals, write_manifest
 
 PACK_VERSION = 1
 FPS = 60.0   # the cache's rate (corpus._build_one refuses any other)
@@ -99,11 +99,9 @@ def unpack(pack_path, out):
                 raise InputError(f"clip {cid} is in the manifest but not in the pack", path=pack_path,
                                  field=_key(cid, "aa")) from None
             arrays = _arrays(aa, trans)
-            np.savez(out / "clips" / f"{cid}.npz", **{k: arrays[k] for k in ARRAYS})
+            _save_npz(out / "clips" / f"{cid}.npz", {k: arrays[k] for k in ARRAYS})
     manifest = {**manifest, "totals": totals(manifest["clips"]),
                 "unpacked_from": {"pack": pack_path.name, "built": manifest.get("built"),
                                   "unpacked": time.strftime("%Y-%m-%dT%H:%M:%S%z")}}
-    tmp = out / "manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
-    os.replace(tmp, out / "manifest.json")
+    write_manifest(out, manifest)
     return manifest

@@ -87,8 +87,9 @@ class WindowSampler:
         self.clips, self.window, self.batch, self.seed = clips, window, batch, seed
         self.augment = augment
         self._pool, self._ahead = None, None   # _ahead: (the batch being built, the state before it)
-        if augment is not None and int(workers) > 0:
-            self._pool = _window_pool(clips, int(workers))
+        self.workers = int(workers) if augment is not None else 0
+        if self.workers > 0:
+            self._pool = _window_pool(clips, self.workers)
         self.index = []
         for c, clip in enumerate(clips):
             n = len(clip["ori"])
@@ -148,7 +149,7 @@ class WindowSampler:
     def _submit(self):
         pick, first, before = self._take()
         jobs = self._jobs(pick, first)
-        chunk = max(1, len(jobs) // (4 * self._pool._processes))
+        chunk = max(1, len(jobs) // (4 * self.workers))
         return self._pool.map_async(_window_job, jobs, chunksize=chunk), before
 
     @staticmethod

@@ -15,7 +15,7 @@
 # Arguments: CONFIG [PACK] [extra models.train arguments, e.g. --set train.budget_s=60]. The config's
 # train.budget_s bounds the training; keep it well inside the call's 600 s (start-up and unpacking take
 # about half a minute). Nothing here is GPU-only: with no GPU the config's device "auto" trains on the CPU
-# (tests/core/test_device_train.py runs this script that way, for a few seconds).
+# (tests/core/test_corpus_pack.py runs this script that way, for a few seconds).
 set -euo pipefail
 config=${1:-models/configs/gaip2_gpu.json}
 pack=${2:-runs/pack/corpus_dm.npz}
@@ -29,15 +29,20 @@ pkg=$(mktemp -d)
 ln -s "$PWD" "$pkg/gaip_mocap"
 export PYTHONPATH="$pkg${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 
-python - "$config" <<'EOF' | tee "$out/device.txt"
+# what the machine runs, into device.txt (and the log); the config's run name and cache, to this shell
+# (a failure there leaves `read` nothing, and set -e stops the script)
+read -r name cache < <(python - "$config" "$out/device.txt" <<'EOF'
 import json, platform, sys
 import numpy, torch
 cfg = json.load(open(sys.argv[1]))
 gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "none"
-print(f"python {platform.python_version()}, numpy {numpy.__version__}, torch {torch.__version__}, GPU {gpu}; "
-      f"config {sys.argv[1]} ({cfg['name']}), cache {cfg['data']['cache']}")
+line = (f"python {platform.python_version()}, numpy {numpy.__version__}, torch {torch.__version__}, GPU {gpu}; "
+        f"config {sys.argv[1]} ({cfg['name']}), cache {cfg['data']['cache']}")
+open(sys.argv[2], "w").write(line + "\n")
+print(line, file=sys.stderr)
+print(cfg["name"], cfg["data"]["cache"])
 EOF
-read -r name cache < <(python -c "import json,sys; c=json.load(open(sys.argv[1])); print(c['name'], c['data']['cache'])" "$config")
+)
 
 if [ ! -f "$cache/manifest.json" ]; then
   [ -f "$pack" ] || { echo "no cache at $cache and no pack at $pack: make one here with 'corpus pack' and carry it" >&2; exit 2; }
