@@ -62,12 +62,14 @@ def action_fps(solve_fps):
     return float(prefs.fps) if prefs is not None and prefs.fps > 0 else float(solve_fps)
 
 
-def get_engine(model_path=None, threads=1, smooth=None, foot_lock=True, anchor=None):
+def get_engine(model_path=None, threads=1, smooth=None, foot_lock=True, anchor=None, mirror=None):
     """The verified engine for model_path (default: the shipped models/gaip.onnx), cached per file
     state and settings so a re-bake does not re-hash and re-open the model. smooth: the output
     smoothing sigma in frames (None: the engine's default; 0: off). foot_lock: lock planted feet by leg
     IK (gaip_blender.foot_lock) when the root is translated. anchor: sensor anchoring strength
-    (gaip_blender.sensor_anchor; None: the engine's default; 0: off). Raises ModelError."""
+    (gaip_blender.sensor_anchor; None: the engine's default; 0: off). mirror: offline solves average the
+    take's solve with its mirror image's (gaip_blender.mirror_mean; None: the engine's default). Raises
+    ModelError."""
     from ..gaip_blender.engine import Engine
     from ..gaip_blender.model_card import DEFAULT_MODEL
 
@@ -76,12 +78,13 @@ def get_engine(model_path=None, threads=1, smooth=None, foot_lock=True, anchor=N
         st = path.stat()
         card = path.with_suffix(".json").stat()
         key = (str(path.resolve()), st.st_mtime_ns, st.st_size, card.st_mtime_ns, int(threads),
-               None if smooth is None else float(smooth), bool(foot_lock), None if anchor is None else float(anchor))
+               None if smooth is None else float(smooth), bool(foot_lock), None if anchor is None else float(anchor),
+               None if mirror is None else bool(mirror))
     except OSError:
         key = None  # let Engine raise its own, helpful error
     if key is not None and key in _ENGINES:
         return _ENGINES[key]
-    engine = Engine(path, threads=threads, smooth=smooth, foot_lock=foot_lock, anchor=anchor)
+    engine = Engine(path, threads=threads, smooth=smooth, foot_lock=foot_lock, anchor=anchor, mirror=mirror)
     if key is not None:
         _ENGINES.clear()
         _ENGINES[key] = engine

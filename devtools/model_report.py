@@ -4,7 +4,7 @@
            [--cache cache/corpus] [--splits val crosslab_select crosslab_report] [--noise none light field]
            [--modes offline online]
            [--jobs 2] [--out runs/model_report] [--json OUT] [--markdown] [--online-blend on|off]
-           [--smooth SIGMA] [--foot-lock on|off] [--anchor STRENGTH]
+           [--smooth SIGMA] [--foot-lock on|off] [--anchor STRENGTH] [--mirror on|off]
 
 Each cell is `python -m gaip_blender evaluate --model M --source <the split's clips> --noise N --mode X
 --json <out>/<label>/<split>_<noise>_<mode>.json`, as a user would run it (`field` calibrates). The
@@ -20,7 +20,9 @@ off by default here: the grid compares pose models, and the lock (gaip_blender.f
 translation graph that not every model has; on scores the legs as a bake keys them (a cell is reused only
 with the same setting; cells written before it existed had none). --anchor: the engine's sensor anchoring
 (gaip_blender.sensor_anchor; default the engine's, as a user gets it; 0: the network's own sensor bones;
-cells written before it existed had 0, and a cell is reused only with the same strength).
+cells written before it existed had 0, and a cell is reused only with the same strength). --mirror: the
+offline cells' mirror mean (gaip_blender.mirror_mean; default on, the engine's; cells written before it
+existed had none, and an offline cell is reused only with the same setting).
 Prints one table: a row per cell, a column per model, "SIP / angle / position / jitter".
 """
 import argparse
@@ -31,6 +33,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from gaip_mocap.gaip_blender.engine import DEFAULT_MIRROR
 from gaip_mocap.gaip_blender.errors import InputError
 from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
 from gaip_mocap.gaip_blender.sensor_anchor import DEFAULT_STRENGTH
@@ -69,7 +72,8 @@ def cell_path(out, label, split, noise, mode):
     return Path(out) / label / f"{split}_{noise}_{mode}.json"
 
 
-def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA, foot_lock=False, anchor=DEFAULT_STRENGTH):
+def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA, foot_lock=False, anchor=DEFAULT_STRENGTH,
+             mirror=DEFAULT_MIRROR):
     """A cell newer than its model, made with the same smoothing (cells written before it existed are
     unsmoothed), and an online one with the same blend setting (cells written before the blend existed
     read index 20 alone)."""
@@ -80,17 +84,20 @@ def reusable(path, model, mode, blend, smooth=DEFAULT_SIGMA, foot_lock=False, an
         return False
     if float(cell.get("anchor", 0.0)) != float(anchor):
         return False
+    if mode == "offline" and bool(cell.get("mirror", False)) != bool(mirror):
+        return False
     return mode != "online" or cell.get("online_blend", False) == blend
 
 
 def run_cell(model, sources, noise, mode, path, blend=True, smooth=DEFAULT_SIGMA, foot_lock=False,
-             anchor=DEFAULT_STRENGTH):
-    if reusable(path, model, mode, blend, smooth, foot_lock, anchor):
+             anchor=DEFAULT_STRENGTH, mirror=DEFAULT_MIRROR):
+    if reusable(path, model, mode, blend, smooth, foot_lock, anchor, mirror):
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "gaip_blender", "evaluate", "--model", str(model), "--noise", noise,
            "--mode", mode, "--json", str(path), "--online-blend", "on" if blend else "off",
            "--smooth", repr(float(smooth)), "--foot-lock", "on" if foot_lock else "off", "--anchor", repr(float(anchor)),
+           "--mirror", "on" if mirror else "off",
            "--source", *map(str, sources)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
@@ -144,6 +151,8 @@ def main(argv=None):
                     help="score the legs the foot lock keys (models with a translation graph only; default off)")
     ap.add_argument("--anchor", type=anchor_strength, default=DEFAULT_STRENGTH, metavar="STRENGTH",
                     help=f"sensor anchoring of every cell (default {DEFAULT_STRENGTH:g}, the engine's; 0: off)")
+    ap.add_argument("--mirror", choices=("on", "off"), default="on" if DEFAULT_MIRROR else "off",
+                    help="offline cells average each take's solve with its mirror image's (default: the engine's)")
     args = ap.parse_args(argv)
     models = {}
     for item in args.model:
@@ -160,7 +169,7 @@ def main(argv=None):
     sources = {b: split_sources(args.cache, b) for b in bases}
     blend = args.online_blend == "on"
     jobs = [(models[label], sources[b], n, m, cell_path(args.out, label, b, n, m), blend, args.smooth,
-             args.foot_lock == "on", args.anchor)
+             args.foot_lock == "on", args.anchor, args.mirror == "on")
             for label in models for b in bases for n in args.noise for m in args.modes]
     with ThreadPoolExecutor(args.jobs) as pool:
         for path in pool.map(lambda j: run_cell(*j), jobs):

@@ -24,6 +24,12 @@ the smoothing; offline over the whole take, online one window at a time (so the 
 take solved online does). With anchoring on, the root fusion's joints are the anchored pose's (offline) or
 each window's anchored index-20 row's (online): the shins then swing as their sensors say, and the root
 travels further per step (docs/results.md, "Sensor anchoring").
+Mirror mean (gaip_blender.mirror_mean, `mirror`, on by default, offline only): every offline window also runs
+mirrored (x -> -x, left and right sensors swapped) in the same graph call, and the pose handed on is the
+mean of the solve and the mirrored solve mirrored back, before anchoring and smoothing; the translation
+graph's contacts and velocity are the mean of both passes' likewise. Twice the graph's work, for a pose
+better on every figure in view (docs/results.md, "Mirror mean"). Online solves and the live stream keep one
+pass: a second graph call per push would not fit the live budget.
 Input goes through sample_fill first: invalid samples are held and flagged, never fed to the model.
 Root translation: when the model card names a translation graph (gaip_blender.translation), each pose
 window's `joints` go through it in the same windows (offline the same chunks, online the same 26-frame
@@ -46,13 +52,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import foot_lock as fl
+from . import mirror_mean
 from . import online_protocol as op
 from . import sensor_anchor
 from . import step_level, stride_scale, stride_stream
 from .online_blend import StreamBlend, TakeBlend
 from .output_smoothing import DEFAULT_SIGMA, StreamSmooth, TakeSmooth, check_sigma, smooth_along_time, smooth_take
 from . import root_motion
-from .errors import InputError
+from .errors import InputError, ModelError
 from .fk import root_relative_joints
 from .model_card import DEFAULT_MODEL, default_card_path, verify_model
 from .sample_fill import SampleHolder, fill_invalid
@@ -62,6 +69,7 @@ DEFAULT_CHUNK = 2048
 DEFAULT_CONTEXT = 128
 DEFAULT_BATCH = 4
 ONLINE_BATCH = 256
+DEFAULT_MIRROR = True
 
 
 @dataclass
@@ -91,14 +99,16 @@ def chunk_plan(num_frames, chunk, context):
 
 class Engine:
     def __init__(self, model_path=None, card_path=None, threads=1, chunk=None, context=None, batch=None,
-                 translation=True, online_blend=True, smooth=None, foot_lock=True, anchor=None):
+                 translation=True, online_blend=True, smooth=None, foot_lock=True, anchor=None, mirror=None):
         """translation: True = the translation graph the card names (none named: in place, see
         translation_note), False = none, or the path of a translation .onnx to use instead.
         online_blend: online output = the blend of the windows holding a frame (online_blend), else the
         window read at index 20 alone. smooth: output smoothing sigma in frames (None: DEFAULT_SIGMA;
         0: off, the network's own output). foot_lock: lock planted feet by leg IK when there is a root
         translation (gaip_blender.foot_lock); False keys the legs as the pose gives them. anchor: sensor
-        anchoring strength (None: sensor_anchor.DEFAULT_STRENGTH; 0: off, the network's own sensor bones)."""
+        anchoring strength (None: sensor_anchor.DEFAULT_STRENGTH; 0: off, the network's own sensor bones).
+        mirror: offline solves average the take's solve with its mirror image's (gaip_blender.mirror_mean;
+        None: the card's inference.mirror, else DEFAULT_MIRROR); online solves and the live stream never do."""
         self.online_blend = bool(online_blend)
         self.anchor = sensor_anchor.DEFAULT_STRENGTH if anchor is None else sensor_anchor.check_strength(anchor)
         self.foot_lock = bool(foot_lock)
@@ -108,6 +118,12 @@ class Engine:
         self.chunk = int(chunk or tuning.get("chunk", DEFAULT_CHUNK))
         self.context = int(context if context is not None else tuning.get("context", DEFAULT_CONTEXT))
         self.batch = int(batch or tuning.get("batch", DEFAULT_BATCH))
+        if mirror is None:   # the card may turn it off for a model not trained on mirrored motion
+            mirror = tuning.get("mirror", DEFAULT_MIRROR)
+            if not isinstance(mirror, bool):
+                raise ModelError(f"model card {card_path or default_card_path(model_path or DEFAULT_MODEL)}: "
+                                 f"inference.mirror must be true or false, not {mirror!r}")
+        self.mirror = bool(mirror)
         if self.chunk < 1 or self.context < 0 or self.batch < 1:
             raise ValueError("chunk and batch must be >= 1 and context >= 0")
         self.fps = float(self.card.get("fps", 60))
@@ -138,7 +154,7 @@ class Engine:
             raise ValueError(f"mode must be 'offline' or 'online', not {mode!r}")
         if mode == "offline":
             pose, graph_joints, contact, velocity = self._offline(ori, acc, tm)
-            own = not self.smooth and not self.anchor
+            own = not self.smooth and not self.anchor and not self.mirror
             pose = sensor_anchor.anchor(pose, ori, self.anchor)
             if tm is not None and self.anchor and graph_joints is not None:
                 graph_joints = _keyed_joints(pose, graph_joints)   # the root is fused from the anchored feet
@@ -214,34 +230,49 @@ class Engine:
         return np.empty((num, 2), np.float32), np.empty((num, 3), np.float32)
 
     def _offline(self, ori, acc, tm=None):
-        """-> pose, joints, contact, velocity (the last two None without a translation model tm)."""
+        """-> pose, joints, contact, velocity (the last two None without a translation model tm). With
+        mirror on, every window runs beside its mirror image in the same graph call, and the pose is
+        their mirror_mean (joints: the mean of the two passes' joints, for the root fusion; the joints handed
+        out are the pose's forward kinematics, since the pose is not the graph's own)."""
         num = ori.shape[0]
         plan = chunk_plan(num, self.chunk, self.context)
-        if len(plan) == 1:
-            pose, joints = self.run_windows(ori[None], acc[None])
-            contact = velocity = None
-            if tm is not None:
-                contact, velocity = tm.run(ori[None], acc[None], joints)
-                contact, velocity = contact[0], velocity[0]
-            return pose[0], (joints[0] if joints is not None else None), contact, velocity
-        width = plan[0][2] - plan[0][1] + 2 * self.context
+        width = plan[0][2] - plan[0][1] + 2 * self.context if len(plan) > 1 else num
+        ori_m, acc_m = mirror_mean.mirror_sensors(ori, acc) if self.mirror else (None, None)
         pose, joints = self._alloc(num)
         contact, velocity = self._alloc_translation(num, tm)
+        back = np.empty_like(pose) if self.mirror else None
+        back_joints = np.empty_like(joints) if self.mirror and joints is not None else None
         offsets = np.arange(width)
         for b in range(0, len(plan), self.batch):
             group = plan[b:b + self.batch]
             idx = np.array([s for s, _, _ in group])[:, None] + offsets[None, :]
-            p, j = self.run_windows(ori[idx], acc[idx])
+            o, a = ori[idx], acc[idx]
+            if self.mirror:
+                o, a = np.concatenate([o, ori_m[idx]]), np.concatenate([a, acc_m[idx]])
+            p, j = self.run_windows(o, a)
             c = v = None
             if tm is not None:
-                c, v = tm.run(ori[idx], acc[idx], j)
+                c, v = tm.run(o, a, j)
+                if self.mirror:   # the translation of the mirror image, mirrored back: the mean of both
+                    k = len(group)
+                    c = 0.5 * (c[:k] + mirror_mean.mirror_contact(c[k:]))
+                    v = 0.5 * (v[:k] + mirror_mean.mirror_velocity(v[k:]))
             for k, (start, c0, c1) in enumerate(group):
                 pose[c0:c1] = p[k, c0 - start:c1 - start]
+                if back is not None:
+                    back[c0:c1] = p[len(group) + k, c0 - start:c1 - start]
                 if joints is not None:
                     joints[c0:c1] = j[k, c0 - start:c1 - start]
+                if back_joints is not None:
+                    back_joints[c0:c1] = j[len(group) + k, c0 - start:c1 - start]
                 if c is not None:
                     contact[c0:c1] = c[k, c0 - start:c1 - start]
                     velocity[c0:c1] = v[k, c0 - start:c1 - start]
+        if self.mirror:
+            pose = mirror_mean.mean_pose(pose, back)
+            if joints is not None:
+                joints += mirror_mean.mirror_joints(back_joints)
+                joints *= 0.5
         return pose, joints, contact, velocity
 
     def _online(self, ori, acc, tm=None):

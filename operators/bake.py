@@ -45,7 +45,7 @@ def run_bake(op, context, paths, bvh_dir=None):
     """Shared by the import and batch operators: bake, progress, report. Returns the operator set."""
     try:
         engine = baking.get_engine(baking.preferred_model(op.model_path), smooth=op.smoothing,
-                                   foot_lock=op.foot_lock, anchor=op.anchoring)
+                                   foot_lock=op.foot_lock, anchor=op.anchoring, mirror=op.mirror)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
@@ -106,6 +106,9 @@ class BakeSettings:
                                        description="How far each bone that wears a sensor (forearms, lower legs, "
                                                    "head) turns to the orientation its sensor measures (0: as "
                                                    "the network predicts it)")
+    mirror: bpy.props.BoolProperty(name="Mirror mean", default=True,
+                                   description="Offline: also solve the take's mirror image and average the two "
+                                               "(a better pose for twice the model's work; online never mirrors)")
 
     def draw_settings(self, layout):
         layout.prop(self, "mode", expand=False)
@@ -115,6 +118,8 @@ class BakeSettings:
         layout.prop(self, "model_path")
         layout.prop(self, "smoothing")
         layout.prop(self, "anchoring")
+        if self.mode == 'OFFLINE':
+            layout.prop(self, "mirror")
         layout.prop(self, "translation")
         if self.translation == 'ON':
             layout.prop(self, "floor")

@@ -32,6 +32,7 @@ from gaip_mocap.gaip_blender.importers import formats
 from gaip_mocap.gaip_blender.root_motion import KEY_MODES
 
 from .anchor_option import add_anchor_argument
+from .mirror_option import add_mirror_argument, mirror_of
 from .foot_lock_option import add_foot_lock_argument, foot_lock_of
 from .smooth_option import add_smooth_argument
 
@@ -57,6 +58,7 @@ def add_arguments(parser):
     add_smooth_argument(parser)
     add_foot_lock_argument(parser)
     add_anchor_argument(parser)
+    add_mirror_argument(parser)
     parser.add_argument("--lock-timeout", type=float, default=120.0, metavar="SECONDS",
                         help="how long to wait for other writers of --out (default 120); after that the baked "
                              "takes are saved beside it and the run fails, naming that file")
@@ -113,7 +115,8 @@ def run(args):
         if args.out.is_file():
             print(f"opened {args.out} (adding to it)")
         engine = baking.get_engine(args.model, threads=args.threads, smooth=getattr(args, "smooth", None),
-                                     foot_lock=foot_lock_of(args), anchor=getattr(args, "anchor", None))
+                                     foot_lock=foot_lock_of(args), anchor=getattr(args, "anchor", None),
+                                     mirror=mirror_of(args))
         scene = bpy.context.scene
         target = baking.NEW if args.armature == "new" else args.armature
         n = len(paths)

@@ -15,7 +15,10 @@ Prints each figure next to its baseline with the ratio (single-threaded engine a
 named in the model card when it is there and reproduces the ONNX output; otherwise the torch module is
 built from the card's config (models/configs/cpu.json without a model) and exported in the same run,
 and the engine figures are measured on that export, so both sides always run identical weights.
-Input motion: the example take, played forwards and backwards to the needed length.
+Input motion: the example take, played forwards and backwards to the needed length. The engine's offline
+solve mirrors by default (gaip_blender.mirror_mean: the take and its mirror image through the graph, then
+their mean), so (1) is the engine as shipped against one PyTorch pass, and the JSON adds
+offline_single_pass_fps, the same engine with the mirror mean off (the same graph work as PyTorch's).
 JSON (--json): offline_fps, offline_ref_fps, online_p50_ms, online_p99_ms, online_ref_p99_ms,
 keys_per_s, keys_ref_per_s, bake_10min_s. Root translation: when the model has a translation graph
 (gaip_blender.translation), the online latency (2) and the 10-minute bake (4) include it (a push runs
@@ -125,18 +128,27 @@ def best_of(fn, reps):
 
 def bench_offline(engine, graph, frames, rounds):
     """Best time of each side over `rounds` alternating rounds (engine twice, PyTorch once a round),
-    so that both sides sample the same stretches of a shared machine's load."""
+    so that both sides sample the same stretches of a shared machine's load. -> (engine frames/s as
+    configured, PyTorch frames/s, engine frames/s with one pass: without the mirror mean, the same graph
+    work as PyTorch's, or None when the engine does not mirror)."""
     import torch
     ori, acc = motion_frames(frames)
     o, a = torch.from_numpy(ori[None]), torch.from_numpy(acc[None])
     engine.solve_offline(ori[:600], acc[:600])
-    t_engine = t_torch = np.inf
+    mirror = engine.mirror
+    t_engine = t_torch = t_single = np.inf
     with torch.no_grad():
         graph(o[:, :200], a[:, :200])
         for _ in range(rounds):
             t_engine = min(t_engine, best_of(lambda: engine.solve_offline(ori, acc), 2))
             t_torch = min(t_torch, best_of(lambda: graph(o, a), 1))
-    return frames / t_engine, frames / t_torch
+            if mirror:
+                engine.mirror = False
+                try:
+                    t_single = min(t_single, best_of(lambda: engine.solve_offline(ori, acc), 2))
+                finally:
+                    engine.mirror = True
+    return frames / t_engine, frames / t_torch, (frames / t_single if mirror else None)
 
 
 def paper_width_fps(frames):
@@ -304,7 +316,7 @@ def run(args):
         engine, graph, note = load_sides(args.model, tmp, log)
         log(f"weights: {note}")
         log(f"engine: onnxruntime 1 thread, chunk {engine.chunk} + context {engine.context}, batch {engine.batch}")
-        off, off_ref = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 4)
+        off, off_ref, off_single = bench_offline(engine, graph, 1800 if quick else 3600, 2 if quick else 4)
         paper = None if quick else paper_width_fps(3600)
         p50, p99, ref50, ref99, cpu99 = bench_online(engine, graph, 300 if quick else 3000, 40 if quick else 300)
         tr_fps = offline_translation_fps(engine, 1800 if quick else 3600, 2 if quick else 3)
@@ -326,6 +338,8 @@ def run(args):
            "bake_10min_s": bake_s if not quick else bake_s * 36000 / bake_frames,
            "translation": 1.0 if engine.translation is not None else 0.0,
            "bake_10min_translation": 1.0 if parts.get("translation") == "on" else 0.0}
+    if off_single is not None:
+        res["offline_single_pass_fps"] = off_single
     if tr_fps is not None:
         res["offline_translation_fps"], res["online_pose_only_p99_ms"] = tr_fps, pose_p99
     # each setting's share of a push, stream against stream: (p50, p99 on, p50, p99 off), JSON names, printed words
@@ -342,6 +356,10 @@ def run(args):
                             f"online_{without}_p99_ms"), share))
     print()
     print(line("1. offline, frames/s", off, "", off_ref, "PyTorch", target=f">= {TARGETS['offline_ratio']:g}x"))
+    if off_single is not None:
+        print(line("   one pass (mirror mean off)", off_single, "", off_ref, "PyTorch"))
+        print(f"{'   (the engine as shipped':<34} mirrors offline: two passes of the graph and their mean, "
+              f"gaip_blender.mirror_mean; PyTorch runs one)")
     if paper is not None:
         print(line(f"   (context) vs paper width h{paper[1]}", off, "", paper[0], "PyTorch"))
     print(line("2. online p50, ms/frame", p50, "", ref50, "PyTorch", higher_is_better=False))
@@ -369,7 +387,9 @@ def run(args):
     if p99 > TARGETS["online_p99_ms"]:
         misses.append(f"online p99 {p99:.2f} ms > {TARGETS['online_p99_ms']:g} ms")
     if off / off_ref < TARGETS["offline_ratio"]:
-        misses.append(f"offline {off / off_ref:.1f}x < {TARGETS['offline_ratio']:g}x PyTorch")
+        single = "" if off_single is None else \
+            f" (two passes, the mirror mean; one pass {off_single / off_ref:.1f}x)"
+        misses.append(f"offline {off / off_ref:.1f}x < {TARGETS['offline_ratio']:g}x PyTorch{single}")
     if res["bake_10min_s"] > TARGETS["bake_10min_s"]:
         misses.append(f"10-minute bake {res['bake_10min_s']:.1f} s > {TARGETS['bake_10min_s']:g} s")
     print("targets: " + ("all met" if not misses else "MISSED: " + "; ".join(misses)))

@@ -46,6 +46,7 @@ import numpy as np
 from gaip_mocap.gaip_blender.errors import GaipError, InputError, ModelError
 
 from .anchor_option import add_anchor_argument
+from .mirror_option import add_mirror_argument, mirror_of
 from .foot_lock_option import add_foot_lock_argument, foot_lock_of
 from .smooth_option import add_smooth_argument
 
@@ -71,6 +72,7 @@ def add_arguments(parser):
     add_smooth_argument(parser)
     add_foot_lock_argument(parser)
     add_anchor_argument(parser)
+    add_mirror_argument(parser)
     parser.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
                         help="synthesise a calibration session and calibrate the take's raw readings before "
                              "scoring (default: on for --noise field, else off)")
@@ -240,7 +242,7 @@ def run(args):
     engine = Engine(args.model, args.card, threads=args.threads,
                     online_blend=getattr(args, "online_blend", "on") == "on",
                     smooth=getattr(args, "smooth", None), foot_lock=foot_lock_of(args),
-                    anchor=getattr(args, "anchor", None))  # verified before any work
+                    anchor=getattr(args, "anchor", None), mirror=mirror_of(args))  # verified before any work
     items = collect(args.source)
     per_seq, failures = evaluate(engine, items, args, realism)
     if not per_seq:
@@ -251,6 +253,7 @@ def run(args):
         result["online_blend"] = engine.online_blend
     result["smooth"] = engine.smooth
     result["anchor"] = engine.anchor
+    result["mirror"] = engine.mirror and args.mode == "offline"   # what the scored pose had
     result["foot_lock"] = engine.foot_lock and engine.translation is not None   # what the scored pose had
     tj = [s["truth_jitter"] for s in per_seq]
     result["truth_jitter"] = {"mean": float(np.mean(tj)), "std": float(np.std(tj))}

@@ -247,3 +247,23 @@ def test_the_sensor_anchoring_setting_reaches_the_keys(extension, shipped_engine
         return np.degrees(geodesic(glob[:, [18, 19, 4, 5, 15]], np.asarray(ori[:, :5], np.float64))).mean()
 
     assert off(anchored.pose) < 0.5 * off(plain.pose)
+
+
+def test_the_mirror_mean_setting_reaches_the_keys(extension, shipped_engine):
+    """Bake > Mirror mean off keys the one-pass solve; on (the default) the mean with the mirrored take's: the
+    joints Blender evaluates are those of the engine with the same setting."""
+    solve_take = ext.gaip_blender.take_solve.solve_take
+    rel = ext.gaip_blender.fk.root_relative_joints
+    names, joints = ("L_Wrist", "R_Wrist", "L_Ankle", "R_Ankle", "Head"), [20, 21, 7, 8, 15]
+    solved = {}
+    for mirror in (False, True):
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        assert bpy.ops.gaip.import_imu_take(filepath=str(WALK), mode='OFFLINE', target='__NEW__',
+                                            mirror=mirror) == {'FINISHED'}
+        obj = bpy.context.view_layer.objects.active
+        sol = solved[mirror] = solve_take(WALK, ext.blender.baking.get_engine(None, mirror=mirror), "offline")
+        heads = np.array([world_heads(obj, names, f) for f in range(1, len(sol) + 1)])
+        want = (REST_OFFSETS[0] + sol.trans)[:, None] + rel(sol.pose)[:, joints]
+        assert np.abs(heads - want @ SMPL_TO_BLENDER.T).max() < MM
+    assert shipped_engine.mirror   # the default
+    assert np.abs(rel(solved[True].pose) - rel(solved[False].pose)).max() > 0.005   # the check can tell them apart

@@ -47,7 +47,8 @@ def test_evaluate_takes_writes_the_documented_json(tmp_path, tiny_model, capsys)
     assert rc == 0
     res = json.loads(out.read_text())
     assert set(res) == {"model", "mode", "sequences", "frames", "metrics", "per_sequence", "baselines",
-                        "translation", "smooth", "truth_jitter", "foot_lock", "anchor"}
+                        "translation", "smooth", "truth_jitter", "foot_lock", "anchor", "mirror"}
+    assert res["mirror"] is True and Engine(*tiny_model).mirror   # offline, the engine's default
     assert res["foot_lock"] is False       # the tiny model has no root translation: nothing to lock
     assert res["anchor"] == Engine(*tiny_model).anchor == 1.0
     assert res["mode"] == "offline" and res["sequences"] == 2 and res["frames"] == 160
@@ -180,3 +181,21 @@ def test_mocap_source_synthesises_imus(tmp_path, tiny_model):  # noqa: F811
     main(["evaluate", "--model", str(tiny_model[0]), "--source", str(clip), "--noise", "light",
           "--json", str(out2)])
     assert json.loads(out2.read_text())["metrics"] == res["metrics"]
+
+
+def test_mirror_sets_the_mirror_mean_that_is_scored_and_recorded(tmp_path, tiny_model):  # noqa: F811
+    a = write_gt_take(tmp_path / "a.gtake", 90, 1)
+    res = {}
+    for flag in ("on", "off"):
+        path = tmp_path / f"a{flag}.json"
+        assert main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "a.gtake"),
+                     "--mirror", flag, "--json", str(path)]) == 0
+        res[flag] = json.loads(path.read_text())
+        assert res[flag]["mirror"] is (flag == "on")
+        want = sequence_metrics(Engine(*tiny_model, mirror=flag == "on").solve_offline(a[0], a[1]), a[2])
+        assert res[flag]["per_sequence"][0]["ang_deg"] == pytest.approx(want["ang_deg"], rel=1e-5)
+    assert res["on"]["per_sequence"][0]["ang_deg"] != pytest.approx(res["off"]["per_sequence"][0]["ang_deg"], rel=1e-4)
+    online = tmp_path / "online.json"
+    assert main(["evaluate", "--model", str(tiny_model[0]), "--source", str(tmp_path / "a.gtake"), "--mode", "online",
+                 "--json", str(online)]) == 0
+    assert json.loads(online.read_text())["mirror"] is False   # online solves never mirror

@@ -174,7 +174,8 @@ def _contact_from_the_shank_sensors(engine):
 
 @pytest.mark.parametrize("mode", ["offline", "online"])
 def test_the_engine_keys_the_locked_legs_with_their_own_joints(tiny_pair, mode):  # noqa: F811
-    engine, raw = Engine(*tiny_pair[:2]), Engine(*tiny_pair[:2], foot_lock=False)
+    # one pass: the patched contacts are not mirror-symmetric, so the mirror mean would average them to 0.5
+    engine, raw = Engine(*tiny_pair[:2], mirror=False), Engine(*tiny_pair[:2], foot_lock=False, mirror=False)
     for e in (engine, raw):
         _contact_from_the_shank_sensors(e)
     ori, acc = random_take(200, 2)

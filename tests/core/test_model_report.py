@@ -69,18 +69,23 @@ def test_a_cell_is_reused_only_when_newer_than_its_model_and_made_with_the_same_
     assert not MR.reusable(path, model, "online", False, 1.5, anchor=0.0)
     off = tmp_path / "val_none_offline.json"
     off.write_text(json.dumps({"mode": "offline"}))
-    assert MR.reusable(off, model, "offline", True, 0.0, anchor=0.0)
-    assert MR.reusable(off, model, "offline", False, 0.0, anchor=0.0)
-    assert not MR.reusable(off, model, "offline", True, 1.5, anchor=0.0)
-    assert not MR.reusable(off, model, "offline", True, 0.0, foot_lock=True, anchor=0.0)   # before the lock: none
-    assert not MR.reusable(off, model, "offline", True, 0.0)          # written before anchoring: none (0), not 1
+    assert MR.reusable(off, model, "offline", True, 0.0, anchor=0.0, mirror=False)
+    assert MR.reusable(off, model, "offline", False, 0.0, anchor=0.0, mirror=False)
+    assert not MR.reusable(off, model, "offline", True, 1.5, anchor=0.0, mirror=False)
+    assert not MR.reusable(off, model, "offline", True, 0.0, foot_lock=True, anchor=0.0, mirror=False)   # before the lock: none
+    assert not MR.reusable(off, model, "offline", True, 0.0, mirror=False)          # written before anchoring: none (0), not 1
     off.write_text(json.dumps({"mode": "offline", "foot_lock": True}))
-    assert MR.reusable(off, model, "offline", True, 0.0, foot_lock=True, anchor=0.0)
-    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.0)                   # the default is off
+    assert MR.reusable(off, model, "offline", True, 0.0, foot_lock=True, anchor=0.0, mirror=False)
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.0, mirror=False)                   # the default is off
     off.write_text(json.dumps({"mode": "offline", "anchor": 0.5}))
-    assert MR.reusable(off, model, "offline", True, 0.0, anchor=0.5)
-    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=1.0)   # another strength: recomputed
+    assert MR.reusable(off, model, "offline", True, 0.0, anchor=0.5, mirror=False)
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=1.0, mirror=False)   # another strength: recomputed
     off.write_text(json.dumps({"mode": "offline"}))
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.5)   # written before the mirror: none
+    off.write_text(json.dumps({"mode": "offline", "anchor": 0.5, "mirror": True}))
+    assert MR.reusable(off, model, "offline", True, 0.0, anchor=0.5)        # the default is on
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.5, mirror=False)
+    assert MR.reusable(path, model, "online", False, 0.0, anchor=0.0, mirror=True)   # online cells never mirror
     os.utime(model, None)  # the model is newer than its cells: everything is recomputed
     os.utime(off, (1000, 1000))
-    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.0)
+    assert not MR.reusable(off, model, "offline", True, 0.0, anchor=0.0, mirror=False)

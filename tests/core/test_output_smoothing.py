@@ -143,7 +143,7 @@ def test_a_constant_pose_is_kept_and_frame_noise_is_cut():
 def test_sigma_zero_is_the_raw_output_and_the_default_is_on(tiny_model):
     ori, acc = random_take(40, seed=2)
     assert Engine(*tiny_model).smooth == S.DEFAULT_SIGMA > 0
-    raw = Engine(*tiny_model, smooth=0, anchor=0)
+    raw = Engine(*tiny_model, smooth=0, anchor=0, mirror=False)
     direct = raw.run_windows(ori[None].astype(np.float32), acc[None].astype(np.float32))[0][0]
     assert np.abs(raw.solve(ori, acc).pose - direct).max() < 1e-6
     assert np.abs(Engine(*tiny_model).solve(ori, acc).pose - direct).max() > 1e-3

@@ -40,10 +40,10 @@ def test_offline_translation_is_fused_from_the_graph_outputs(tiny_pair, smooth, 
     the anchored pose's joints; a smoothed or anchored pose that is keyed gets its supporting foot planted
     where the fused foot stood (root_motion.planted)."""
     from gaip_mocap.gaip_blender import sensor_anchor
-    engine = Engine(*tiny_pair[:2], smooth=smooth, anchor=anchor)
+    engine = Engine(*tiny_pair[:2], smooth=smooth, anchor=anchor, mirror=False)   # one pass (mirror: test_mirror_mean)
     ori, acc = random_take(200, 2)
     sol = engine.solve(ori, acc)
-    raw = Engine(*tiny_pair[:2], smooth=0, anchor=0).solve(ori, acc, translation=False)
+    raw = Engine(*tiny_pair[:2], smooth=0, anchor=0, mirror=False).solve(ori, acc, translation=False)
     graph_joints = raw.joints
     fused = graph_joints if not anchor else \
         root_relative_joints(sensor_anchor.anchor(raw.pose, ori.astype(np.float32), anchor)).astype(np.float32)

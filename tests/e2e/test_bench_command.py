@@ -31,8 +31,10 @@ def test_bench_quick_writes_the_documented_json(tiny_model, tmp_path):
               "online_unsmoothed_p99_ms"}
     anchored = {"online_anchored_p50_ms", "online_anchored_p99_ms", "online_unanchored_p50_ms",
                 "online_unanchored_p99_ms"}
-    assert set(figures) == KEYS | {"translation", "bake_10min_translation"} | smooth | anchored
-    assert all(figures[k] > 0 for k in KEYS | smooth | anchored)
+    # the mirror mean is on by default: the one-pass offline figure is there too
+    assert set(figures) == KEYS | {"translation", "bake_10min_translation", "offline_single_pass_fps"} | smooth | anchored
+    assert all(figures[k] > 0 for k in KEYS | smooth | anchored | {"offline_single_pass_fps"})
+    assert "one pass (mirror mean off)" in res.stdout
     assert "output smoothing, pushed in turn" in res.stdout and "sensor anchoring, pushed in turn" in res.stdout
     assert figures["translation"] == 0.0 and figures["bake_10min_translation"] == 0.0
     for label in ("1. offline", "2. online p50", "online p99", "3. keys/s", "4. 10-minute take"):

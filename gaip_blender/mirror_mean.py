@@ -1,0 +1,112 @@
+"""Mirror mean: an offline pose is the mean of the graph's solve of the take and of its mirror image.
+
+The take's mirror image (x -> -x, left and right sensors swapped) is a take of the mirrored motion, and the
+network was trained on mirrored motion as often as on the motion itself. Solving it and mirroring the result
+back gives a second estimate of the same pose whose errors are partly independent of the first (the "flip
+test" of image pose estimation). The two are averaged joint by joint in the world frame: the local rotations
+of a shoulder and an elbow can trade twist between them, so two estimates of one arm may disagree by 180
+degrees locally while the bones lie alike. The mirrored estimate's weight is half the squared cosine of half
+the angle between the two (1/2 when they agree, 0 when they are opposite): it is a smooth function of the
+poses, so a joint on which the estimates part ways is never switched from one to the other from frame to
+frame. Costs one more pass of the pose graph, so it is used offline only (docs/results.md, "Mirror mean").
+"""
+import numpy as np
+
+from .skeleton import IMU_MIRROR_PERM, MIRROR_PERM, PARENTS
+
+_M = np.array([-1.0, 1.0, 1.0], np.float32)
+_MM = _M[:, None] * _M[None, :]   # M R M with M = diag(-1, 1, 1), elementwise
+
+
+def mirror_sensors(ori, acc):
+    """ori (..., 6, 3, 3), acc (..., 6, 3) -> the mirrored take's readings (contiguous, the input's dtype)."""
+    ori, acc = np.asarray(ori), np.asarray(acc)
+    return (np.ascontiguousarray(ori[..., IMU_MIRROR_PERM, :, :] * _MM.astype(ori.dtype)),
+            np.ascontiguousarray(acc[..., IMU_MIRROR_PERM, :] * _M.astype(acc.dtype)))
+
+
+def mirror_pose(pose):
+    """Local (or global) joint rotations (..., 24, 3, 3) of a motion -> those of its mirror image."""
+    pose = np.asarray(pose)
+    return pose[..., MIRROR_PERM, :, :] * _MM.astype(pose.dtype)
+
+
+def mirror_joints(joints):
+    """Root-relative joint positions (..., 24, 3) -> those of the mirror image."""
+    joints = np.asarray(joints)
+    return joints[..., MIRROR_PERM, :] * _M.astype(joints.dtype)
+
+
+def mirror_contact(contact):
+    """Foot contact probabilities (..., 2) (left, right) -> those of the mirror image."""
+    return np.asarray(contact)[..., ::-1]
+
+
+def mirror_velocity(velocity):
+    """Root velocities (..., 3) -> those of the mirror image."""
+    velocity = np.asarray(velocity)
+    return velocity * _M.astype(velocity.dtype)
+
+
+def mirrored_weight(glob, glob_mirrored, share=0.5):
+    """(...) weight of the mirrored estimate from world-frame rotations (..., 3, 3): share * cos^2(angle / 2) = share * (trace(A^T B) + 1) / 4."""
+    trace = np.einsum("...ab,...ab->...", glob, glob_mirrored)
+    return share * np.clip((trace + 1.0) / 4.0, 0.0, 1.0)
+
+
+# The whole take is held as rows: (24, 3, 3, T), one long row per joint and matrix entry. numpy's stacked 3x3
+# products cost about 5x more than the same arithmetic on rows of a take's length.
+def _rows(pose):
+    return np.ascontiguousarray(np.moveaxis(np.asarray(pose, np.float32), 0, -1))
+
+
+def _global_rows(local):
+    glob = np.empty_like(local)
+    glob[0] = local[0]
+    for j in range(1, len(PARENTS)):
+        gp, lj, out = glob[PARENTS[j]], local[j], glob[j]
+        np.multiply(gp[:, 0, None], lj[0][None], out=out)   # out[r, c] = sum_k gp[r, k] lj[k, c]
+        out += gp[:, 1, None] * lj[1][None]
+        out += gp[:, 2, None] * lj[2][None]
+    return glob
+
+
+def _local_rows(glob):
+    local = np.empty_like(glob)
+    local[0] = glob[0]
+    for j in range(1, len(PARENTS)):
+        gp, gj, out = glob[PARENTS[j]], glob[j], local[j]
+        np.multiply(gp[0][:, None], gj[0][None], out=out)   # out[r, c] = sum_k gp[k, r] gj[k, c]
+        out += gp[1][:, None] * gj[1][None]
+        out += gp[2][:, None] * gj[2][None]
+    return local
+
+
+def _gram_schmidt_rows(m):
+    """(24, 3, 3, T) near-rotations -> rotations from their first two columns (rotations.gram_schmidt)."""
+    a1, a2 = m[:, :, 0], m[:, :, 1]   # (24, 3, T)
+    b1 = a1 / np.maximum(np.sqrt((a1 * a1).sum(axis=1, keepdims=True)), 1e-12)
+    a2 = a2 - (b1 * a2).sum(axis=1, keepdims=True) * b1
+    b2 = a2 / np.maximum(np.sqrt((a2 * a2).sum(axis=1, keepdims=True)), 1e-12)
+    out = np.empty_like(m)
+    out[:, :, 0], out[:, :, 1] = b1, b2
+    out[:, 0, 2] = b1[:, 1] * b2[:, 2] - b1[:, 2] * b2[:, 1]
+    out[:, 1, 2] = b1[:, 2] * b2[:, 0] - b1[:, 0] * b2[:, 2]
+    out[:, 2, 2] = b1[:, 0] * b2[:, 1] - b1[:, 1] * b2[:, 0]
+    return out
+
+
+def mean_pose(pose, mirrored, share=0.5):
+    """Local rotations (T, 24, 3, 3) of a solve and of the mirror image's solve -> their mean (local,
+    float32), taken per joint on the world-frame rotations, with the mirrored estimate weighted as in
+    mirrored_weight."""
+    back = _rows(mirrored)[MIRROR_PERM]
+    back *= _MM[..., None]   # mirror_pose in the row layout
+    glob, other = _global_rows(_rows(pose)), _global_rows(back)
+    trace = (glob * other).sum(axis=(1, 2))   # (24, T)
+    w = (share * np.clip((trace + 1.0) / 4.0, 0.0, 1.0))[:, None, None]
+    other -= glob
+    other *= w
+    glob += other   # (1 - w) glob + w other
+    local = _local_rows(_gram_schmidt_rows(glob))
+    return np.ascontiguousarray(np.moveaxis(local, -1, 0))
