@@ -20,6 +20,14 @@ sees real neighbours) and cut back:
   along the bones) and the joint position targets move; rotations and their targets do not change.
 - realism NAME|SPEC: mocap_data.imu_realism (Realism.parse, apply_realism through
   imu_synth.synthesize_from_fk) with a seed drawn per window: noise, bias, mounting, site, jitter.
+- calib_tpose_deg d (with calib_hold_deg h, probability p_calib): what a calibration from an imperfect
+  session leaves in the sensors (mocap_data.calibration_synth simulates the session itself). A performer
+  whose T-pose has every joint (the root too) off by d degrees about a random axis, T_k its bone k's world
+  orientation, and a held sensor off its alignment by h degrees, E: then the calibration the wizard computes
+  (gaip_blender.calibration: R_GI from the hold, R_BS from the T-pose) turns a true bone orientation B_k and
+  free acceleration a into E^T B_k T_k^T E and E^T a, whatever the mounting (it cancels). Applied to the
+  window's sensors after the effects above; the targets stay the true pose. Without other effects the
+  cache's slice is transformed as it is (no new synthesis).
 Mirroring stays `data.mirror` (every clip and its mirror image, as before).
 
     python -m models.augment_bench --config models/configs/cpu48p_aug.json [--cache DIR | --synthetic N]
@@ -33,14 +41,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaip_mocap.gaip_blender.errors import InputError
-from gaip_mocap.gaip_blender.fk import forward_kinematics
-from gaip_mocap.gaip_blender.rotations import matrix_to_quat, quat_to_matrix, slerp
-from gaip_mocap.gaip_blender.skeleton import REST_OFFSETS
+from gaip_mocap.gaip_blender.fk import forward_kinematics, global_rotations
+from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat, quat_to_matrix, slerp
+from gaip_mocap.gaip_blender.skeleton import IMU_JOINTS, NUM_JOINTS, REST_OFFSETS
 from gaip_mocap.mocap_data.imu_realism import Realism
 from gaip_mocap.mocap_data.imu_synth import synthesize_from_fk
 
 MARGIN = 8   # frames synthesised beyond each end of a window (> imu_kinematics.ACC_N)
-KEYS = ("realism", "time_warp", "body_scale", "p", "p_realism", "p_time_warp", "p_body_scale")
+KEYS = ("realism", "time_warp", "body_scale", "p", "p_realism", "p_time_warp", "p_body_scale",
+        "calib_tpose_deg", "calib_hold_deg", "p_calib")
 # body parts whose bones share a length factor (SMPL joint indices; the offset of joint j is its bone)
 LEGS = (0, 1, 2, 4, 5, 7, 8, 10, 11)
 SPINE = (3, 6, 9, 12, 15)
@@ -56,6 +65,9 @@ class Augment:
     p_time_warp: float = 0.5
     p_body_scale: float = 0.5
     fps: float = 60.0
+    calib_tpose_deg: float = 0.0
+    calib_hold_deg: float = 0.0
+    p_calib: float = 0.5
 
     @classmethod
     def from_config(cls, cfg, fps=60.0):
@@ -69,7 +81,7 @@ class Augment:
             raise InputError(f"unknown augment key(s) {unknown}; use {', '.join(KEYS)} (mirroring is data.mirror)",
                              field="augment")
         p = float(cfg.get("p", 0.5))
-        probs = {k: float(cfg.get(k, p)) for k in ("p_realism", "p_time_warp", "p_body_scale")}
+        probs = {k: float(cfg.get(k, p)) for k in ("p_realism", "p_time_warp", "p_body_scale", "p_calib")}
         for k, v in probs.items():
             if not 0.0 <= v <= 1.0:
                 raise InputError(f"{k} must be in [0, 1], not {v}", field=f"augment.{k}")
@@ -84,11 +96,18 @@ class Augment:
         scale = float(cfg.get("body_scale", 0.0))
         if not 0.0 <= scale < 0.5:
             raise InputError(f"body_scale must be in [0, 0.5), not {scale}", field="augment.body_scale")
-        aug = cls(realism, warp, scale, fps=float(fps), **probs)
+        calib = {}
+        for k in ("calib_tpose_deg", "calib_hold_deg"):
+            v = float(cfg.get(k, 0.0))
+            if not (np.isfinite(v) and 0.0 <= v <= 45.0):
+                raise InputError(f"{k} must be in [0, 45] degrees, not {v}", field=f"augment.{k}")
+            calib[k] = v
+        aug = cls(realism, warp, scale, fps=float(fps), **probs, **calib)
         return aug if aug.active() else None
 
     def active(self):
-        return bool((self.realism is not None and self.realism.active()) or self.time_warp or self.body_scale)
+        return bool((self.realism is not None and self.realism.active()) or self.time_warp or self.body_scale
+                    or self.calib_tpose_deg or self.calib_hold_deg)
 
     def draw(self, rng):
         """Per-window choices {speed, scale (24,) bone factors, trans_scale, realism_seed}; each effect has
@@ -108,7 +127,34 @@ class Augment:
             out["scale"], out["trans_scale"] = factor, float(glob * parts[0])
         if self.realism is not None and self.realism.active() and g_real.random() < self.p_realism:
             out["realism_seed"] = int(g_real.integers(2 ** 32))
+        out["calib"] = None
+        if self.calib_tpose_deg or self.calib_hold_deg:
+            g_cal = rng.spawn(1)[0]   # a fourth child: the three above draw as they did before this effect
+            if g_cal.random() < self.p_calib:
+                out["calib"] = calibration_residual(g_cal, self.calib_tpose_deg, self.calib_hold_deg)
         return out
+
+
+def _turns(gen, deg, n):
+    """n rotations about random axes by exactly `deg` degrees."""
+    axis = gen.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    return axis_angle_to_matrix(axis * np.radians(deg))
+
+
+def calibration_residual(gen, tpose_deg, hold_deg):
+    """(E (3,3), T (6,3,3)): the held sensor's alignment error and the sensor bones' world orientations in a
+    T-pose whose every joint is off by tpose_deg (see the module docstring)."""
+    pose = _turns(gen, tpose_deg, NUM_JOINTS)
+    return _turns(gen, hold_deg, 1)[0], global_rotations(pose)[list(IMU_JOINTS)]
+
+
+def apply_calibration_residual(ori, acc, calib):
+    """ori (T,6,3,3), acc (T,6,3) true model-frame readings -> what the imperfect calibration hands on."""
+    e, t = calib
+    e = np.asarray(e, np.float64)
+    ori = e.T @ np.asarray(ori, np.float64) @ np.swapaxes(t, -1, -2) @ e
+    return ori, np.asarray(acc, np.float64) @ e   # rows: (E^T a)^T = a^T E
 
 
 def window_rng(seed, epoch, index):
@@ -165,10 +211,15 @@ def augmented_window(clip, start, window, aug, rng, choice=None):
     rel_pos) with the effects drawn from rng (or given as `choice`, Augment.draw's dict).
     -> ({ori, acc, rel_rot, rel_pos} float32, choice + {"speed" used, "source_frames" (window,)})."""
     choice = dict(aug.draw(rng) if choice is None else choice)
+    calib = choice.get("calib")
     if choice["speed"] == 1.0 and choice["scale"] is None and choice["realism_seed"] is None:
         sl = slice(start, start + window)
         choice["source_frames"] = np.arange(start, start + window, dtype=np.float64)
-        return {k: clip[k][sl] for k in ("ori", "acc", "rel_rot", "rel_pos")}, choice
+        out = {k: clip[k][sl] for k in ("ori", "acc", "rel_rot", "rel_pos")}
+        if calib is not None:
+            ori, acc = apply_calibration_residual(out["ori"], out["acc"], calib)
+            out["ori"], out["acc"] = ori.astype(np.float32), acc.astype(np.float32)
+        return out, choice
     n = len(clip["pose"])
     u, speed = _source_frames(n, start, window, choice["speed"])
     choice["speed"], choice["source_frames"] = speed, u[MARGIN:MARGIN + window]
@@ -179,6 +230,8 @@ def augmented_window(clip, start, window, aug, rng, choice=None):
     realism = aug.realism if choice["realism_seed"] is not None else None
     ori, acc = synthesize_from_fk(glob, joints, aug.fps, rng=choice["realism_seed"], realism=realism,
                                   offsets=offsets)
+    if calib is not None:
+        ori, acc = apply_calibration_residual(ori, acc, calib)
     rel_rot, rel_pos = targets_from_fk(glob, joints)
     cut = slice(MARGIN, MARGIN + window)
     out = {"ori": ori[cut], "acc": acc[cut], "rel_rot": rel_rot[cut], "rel_pos": rel_pos[cut]}

@@ -177,3 +177,54 @@ def test_tiny_training_with_every_augmentation_trains_and_resumes(tmp_path):
         assert torch.equal(wa["model"][k], wb["model"][k]), k
     losses = [float(r.split(",")[6]) for r in (a / "train.csv").read_text().splitlines()[1:] if r.split(",")[6]]
     assert losses and all(np.isfinite(losses))
+
+
+def test_calibration_residual_is_what_the_synthesised_calibration_session_leaves():
+    """The closed form the augmentation applies equals the project's calibration run on a synthesised
+    session (mocap_data.calibration_synth: imperfect T-pose and hold, sensors strapped 10-20 degrees off)."""
+    from gaip_mocap.gaip_blender.fk import forward_kinematics
+    from gaip_mocap.mocap_data import calibration_synth as cs
+    from gaip_mocap.mocap_data.imu_realism import Realism
+    from gaip_mocap.mocap_data.imu_synth import synthesize_from_fk
+    from gaip_mocap.models.augment import _turns, apply_calibration_residual, calibration_residual
+    s = synthetic_clip(240, np.random.default_rng(5))
+    local, trans = s["pose"].astype(np.float64), s["trans"].astype(np.float64)
+    session = cs.Session(tpose_deg=4.0, hold_deg=3.0)
+    ori, acc, report = cs.calibrated_take(local, trans, 60.0, Realism(mount_min_deg=10, mount_max_deg=20), seed=3,
+                                          session=session)
+    assert report["uncorrected_mean_deg"] > 9 and report["mean_deg"] > 1   # mounted off, calibrated imperfectly
+    rng = np.random.default_rng([3, 1])          # the session's own draws, in its order
+    tpose = _turns(rng, session.tpose_deg, 24)
+    hold = _turns(rng, session.hold_deg, 1)[0]
+    from gaip_mocap.gaip_blender.fk import global_rotations
+    from gaip_mocap.gaip_blender.skeleton import IMU_JOINTS
+    glob, pos = forward_kinematics(local, trans)
+    clean_ori, clean_acc = synthesize_from_fk(glob, pos, 60.0)
+    want_ori, want_acc = apply_calibration_residual(clean_ori, clean_acc, (hold, global_rotations(tpose)[list(IMU_JOINTS)]))
+    assert np.degrees(geodesic_angle(ori, want_ori)).max() < 0.05
+    assert np.abs(acc - want_acc)[5:-5].max() < 0.05 * np.abs(clean_acc).max()
+    # and the drawn residual has the session's size: a turn of exactly hold_deg, bones off by the chain's sum
+    e, t = calibration_residual(np.random.default_rng(0), 3.0, 2.0)
+    assert np.degrees(geodesic_angle(e, np.eye(3))) == pytest.approx(2.0, abs=1e-6)
+    assert 2.0 < np.degrees(geodesic_angle(t, np.eye(3))).mean() < 15.0
+
+
+def test_calibration_residual_changes_sensors_only_and_leaves_the_other_draws_alone(clip):
+    base = _aug(p=0.5)
+    aug = Augment.from_config({**ALL, "p": 0.5, "calib_tpose_deg": 3, "calib_hold_deg": 2, "p_calib": 0.5})
+    draws = [aug.draw(window_rng(0, 0, i)) for i in range(300)]
+    assert 0.4 < np.mean([d["calib"] is not None for d in draws]) < 0.6
+    for i in range(50):
+        d0, d1 = base.draw(window_rng(0, 0, i)), aug.draw(window_rng(0, 0, i))
+        assert d0["speed"] == d1["speed"] and d0["realism_seed"] == d1["realism_seed"]
+    only = {**NONE, "calib": draws[[d["calib"] is not None for d in draws].index(True)]["calib"]}
+    a, _ = augmented_window(clip, 40, W, aug, None, only)
+    sl = slice(40, 40 + W)
+    assert np.array_equal(a["rel_rot"], clip["rel_rot"][sl]) and np.array_equal(a["rel_pos"], clip["rel_pos"][sl])
+    assert np.degrees(geodesic_angle(a["ori"], clip["ori"][sl])).mean() > 1.0
+    e, t = only["calib"]
+    right = np.swapaxes(clip["ori"][sl], -1, -2) @ (e @ a["ori"] @ e.T)   # B^T (E ori' E^T) = T^T on every frame
+    assert np.abs(right - np.swapaxes(t, -1, -2)[None]).max() < 1e-4
+    for bad in ({"calib_tpose_deg": -1}, {"calib_hold_deg": 90}, {"p_calib": 1.5}):
+        with pytest.raises(InputError):
+            Augment.from_config({**ALL, **bad})
