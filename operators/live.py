@@ -81,6 +81,10 @@ class GAIP_PG_live(bpy.types.PropertyGroup):
                                                    "head) turns to the orientation its sensor measures (0: as the "
                                                    "network predicts it; applies from the next connect and to "
                                                    "re-solves)")
+    mirror: bpy.props.BoolProperty(name="Mirror mean", default=True,
+                                   description="Offline re-solves also solve the take's mirror image and key the "
+                                               "mean of the two (a better pose for twice the model's work; the "
+                                               "live preview never mirrors)")
     takes_dir: bpy.props.StringProperty(name="Takes folder", subtype='DIR_PATH',
                                         description="Where takes are written (empty: the preferences' take folder, "
                                         "else gaip_takes beside the .blend, or in Blender's user data folder "
@@ -407,7 +411,7 @@ def rebake(op, context, mode):
     s = settings(context)
     try:
         engine = baking.get_engine(baking.preferred_model(s.model_path), smooth=s.smoothing,
-                                   foot_lock=s.foot_lock, anchor=s.anchoring)
+                                   foot_lock=s.foot_lock, anchor=s.anchoring, mirror=s.mirror)
     except GaipError as exc:
         op.report({'ERROR'}, str(exc))
         return {'CANCELLED'}

@@ -78,6 +78,7 @@ class GAIP_PT_live(bpy.types.Panel):
         layout.prop(s, "target")
         layout.prop(s, "smoothing")
         layout.prop(s, "anchoring")
+        layout.prop(s, "mirror", text="Mirror mean (re-solve)")
         row = layout.row(align=True)
         row.prop(s, "translation", text="Root")
         if s.translation == 'ON':

@@ -175,6 +175,15 @@ def test_connect_calibrate_record_stop_resolve_rename_delete(live_scene, sim, ti
     _, pos = forward_kinematics(offline[frames[3]].astype(np.float64))
     assert np.abs(world_heads(obj, amap.names) - blender_space.smpl_to_blender(pos)).max() < 1e-4
 
+    # Live > Mirror mean off: the re-solve keys the one-pass offline solve (on, the default, keyed the mean)
+    scene.gaip_live.mirror = False
+    assert bpy.ops.gaip.take_resolve_offline(index=0) == {'FINISHED'}
+    single = solve(path, ext.blender.baking.get_engine(str(tiny_model[0]), mirror=False), "offline").pose
+    action = bpy.data.actions[item.action]
+    assert quat_angle(keyed_quats(obj, action, amap, frames), expected_quats(amap, single, frames)).max() < 1e-4
+    assert np.degrees(quat_angle(expected_quats(amap, single, frames), expected_quats(amap, offline, frames))).max() > 0.1
+    scene.gaip_live.mirror = True
+
     # Re-bake online gives back exactly the online protocol
     assert bpy.ops.gaip.take_rebake(index=0, mode='ONLINE') == {'FINISHED'}
     action = bpy.data.actions[item.action]
