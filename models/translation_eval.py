@@ -3,7 +3,7 @@
     python -m models.translation_eval [--pose models/gaip.onnx] [--translation models/translation.onnx]
            [--cache cache/corpus] [--splits val,holdout,crosslab] [--noise none|light|realistic|...]
            [--json OUT] [--markdown] [--smooth SIGMA] [--foot-lock on|off] [--foot-weight W]
-           [--stride-gain G] [--joints-sigma S]
+           [--stride-gain G] [--joints-sigma S] [--mirror on|off]
 
 Splits: val and crosslab of the corpus, and holdout = the train clips models/translation_data.py keeps
 out of translation training (the pose model trained on them). Each clip is solved by
@@ -17,7 +17,8 @@ output smoothing, sigma in frames (default the engine's; 0: off); the keyed join
 skating, are the smoothed ones, as in a bake. --foot-lock (default on, as in a bake): the legs the foot lock
 keys (gaip_blender.foot_lock); off scores the feet as the pose has them. --foot-weight, --stride-gain and
 --joints-sigma (the Gaussian the translation graph's joints are smoothed with, gaip_blender.translation)
-override the translation card's values, as experiments.
+override the translation card's values, as experiments. --mirror: the offline solves' mirror mean
+(gaip_blender.mirror_mean; default on, the engine's); online solves never mirror.
 """
 import argparse
 import json
@@ -105,10 +106,11 @@ def summarise(per_clip):
 
 def evaluate_cache(pose_onnx, translation_onnx, cache, splits=SPLITS, modes=("offline", "online"),
                    realism=None, per_clip=None, smooth=None, foot_lock=True, foot_weight=None, stride_gain=None,
-                   joints_sigma=None):
+                   joints_sigma=None, mirror=None):
     """{split: {"offline": summary, "online": summary}}; per_clip (a list) collects every clip's row."""
     from gaip_mocap.gaip_blender.engine import Engine
-    engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True, smooth=smooth, foot_lock=foot_lock)
+    engine = Engine(pose_onnx, threads=1, translation=translation_onnx or True, smooth=smooth, foot_lock=foot_lock,
+                    mirror=mirror)
     if engine.translation is None:
         raise SystemExit(f"{pose_onnx}: {engine.translation_note}")
     if foot_weight is not None:  # an experiment: the card's fusion weight overridden
@@ -172,6 +174,8 @@ def main(argv=None):
                     help="the fusion's stride_gain instead of the translation card's (an experiment)")
     ap.add_argument("--joints-sigma", type=check_sigma, default=None, metavar="S",
                     help="smooth the translation graph's joints by S frames instead of the card's (an experiment)")
+    ap.add_argument("--mirror", choices=("on", "off"), default="on",
+                    help="offline solves average each take's solve with its mirror image's (default on, the engine's)")
     args = ap.parse_args(argv)
     if args.smooth is None:
         from gaip_mocap.gaip_blender.output_smoothing import DEFAULT_SIGMA
@@ -179,14 +183,15 @@ def main(argv=None):
     rows = []
     res = evaluate_cache(args.pose, args.translation, args.cache, args.splits.split(","), args.modes.split(","),
                          Realism.parse(args.noise), rows, args.smooth,
-                         args.foot_lock == "on", args.foot_weight, args.stride_gain, args.joints_sigma)
+                         args.foot_lock == "on", args.foot_weight, args.stride_gain, args.joints_sigma,
+                         args.mirror == "on")
     print(markdown(res))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"noise": args.noise, "smooth": args.smooth,
                                          "foot_lock": args.foot_lock == "on",
                                          "foot_weight": args.foot_weight, "stride_gain": args.stride_gain,
-                                         "joints_sigma": args.joints_sigma,
+                                         "joints_sigma": args.joints_sigma, "mirror": args.mirror == "on",
                                          "summary": res,
                                          "per_clip": rows}, indent=1))
         print(f"wrote {args.json}")
