@@ -50,7 +50,11 @@ def mirror_velocity(velocity):
 
 def mirrored_weight(glob, glob_mirrored, share=0.5):
     """(...) weight of the mirrored estimate from world-frame rotations (..., 3, 3): share * cos^2(angle / 2) = share * (trace(A^T B) + 1) / 4."""
-    trace = np.einsum("...ab,...ab->...", glob, glob_mirrored)
+    return _weight(np.einsum("...ab,...ab->...", glob, glob_mirrored), share)
+
+
+def _weight(trace, share):
+    """trace(A^T B) -> share * cos^2(angle / 2)."""
     return share * np.clip((trace + 1.0) / 4.0, 0.0, 1.0)
 
 
@@ -103,8 +107,7 @@ def mean_pose(pose, mirrored, share=0.5):
     back = _rows(mirrored)[MIRROR_PERM]
     back *= _MM[..., None]   # mirror_pose in the row layout
     glob, other = _global_rows(_rows(pose)), _global_rows(back)
-    trace = (glob * other).sum(axis=(1, 2))   # (24, T)
-    w = (share * np.clip((trace + 1.0) / 4.0, 0.0, 1.0))[:, None, None]
+    w = _weight((glob * other).sum(axis=(1, 2)), share)[:, None, None]   # (24, 1, 1, T)
     other -= glob
     other *= w
     glob += other   # (1 - w) glob + w other
