@@ -49,7 +49,8 @@ def mirror_velocity(velocity):
 
 
 def mirrored_weight(glob, glob_mirrored, share=0.5):
-    """(...) weight of the mirrored estimate from world-frame rotations (..., 3, 3): share * cos^2(angle / 2) = share * (trace(A^T B) + 1) / 4."""
+    """(...) weight of the mirrored estimate from world-frame rotations (..., 3, 3):
+    share * cos^2(angle / 2) = share * (trace(A^T B) + 1) / 4."""
     return _weight(np.einsum("...ab,...ab->...", glob, glob_mirrored), share)
 
 
