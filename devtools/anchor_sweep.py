@@ -88,7 +88,7 @@ def main(argv=None):
     ap.add_argument("--smooth", type=smoothing_sigma, default=DEFAULT_SIGMA, metavar="SIGMA")
     args = ap.parse_args(argv)
     settings = args.setting or [(sa.DEFAULT_STRENGTH, sa.CORRECTION_SIGMA)]
-    engine = Engine(args.model, threads=1, translation=False, smooth=0, anchor=0)
+    engine = Engine(args.model, threads=1, translation=False, smooth=0, anchor=0, mirror=False)
     print("| split | noise | setting | angle deg | position cm | jitter | jitter / clean |")
     print("|---|---|---|---|---|---|---|")
     for split in args.splits:

@@ -52,7 +52,8 @@ def main(argv=None):
         groups[group_of(clip)].append(i)
     table, per_run = {}, {}
     for run in runs:
-        engine = Engine(run / "model.onnx", run / "model.json", threads=1, smooth=0, foot_lock=False, anchor=0)
+        engine = Engine(run / "model.onnx", run / "model.json", threads=1, smooth=0, foot_lock=False, anchor=0,
+                        mirror=False)
         per = [M.sequence_metrics(engine.solve(c["ori"], c["acc"]).pose, c["pose"], fps=engine.fps)[args.metric]
                for c in clips]
         table[run.name] = {g: float(np.mean([per[i] for i in idx])) for g, idx in groups.items()}

@@ -61,7 +61,8 @@ def evaluate_clips(engine, clips, modes=("offline", "online")):
 
 def evaluate(onnx_path, card_path, cache, split="val"):
     from gaip_mocap.gaip_blender.engine import Engine
-    engine = Engine(onnx_path, card_path, threads=2, smooth=0, foot_lock=False, anchor=0)  # the network's own output
+    engine = Engine(onnx_path, card_path, threads=2, smooth=0, foot_lock=False, anchor=0,
+                    mirror=False)  # the network's own output
     clips = read_cache(cache, split)
     manifest = read_manifest(cache)
     if not clips:
