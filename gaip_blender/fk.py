@@ -79,20 +79,6 @@ def root_relative_joints(local_rots, offsets=REST_OFFSETS, parents=PARENTS):
     return pos
 
 
-def global_rotations(local_rots, parents=PARENTS):
-    """local_rots (...,24,3,3) -> world-frame rotations (...,24,3,3) in the input's float type, a depth
-    level of the tree at a time."""
-    local_rots = np.asarray(local_rots)
-    if local_rots.dtype not in (np.float32, np.float64):
-        local_rots = local_rots.astype(np.float64)
-    levels = _LEVELS if parents is PARENTS else _depth_levels(parents)
-    glob = np.empty_like(local_rots)
-    glob[..., 0, :, :] = local_rots[..., 0, :, :]
-    for joints, par, _ in levels:
-        glob[..., joints, :, :] = glob[..., par, :, :] @ local_rots[..., joints, :, :]
-    return glob
-
-
 REST_OFFSET_ROWS = [tuple(float(x) for x in row) for row in np.asarray(REST_OFFSETS, dtype=np.float64)]  # frame_math form
 _PARENT_LIST = [int(p) for p in PARENTS]
 _HAS_CHILD = [j in set(_PARENT_LIST) for j in range(len(PARENTS))]

@@ -12,6 +12,7 @@ frame. Costs one more pass of the pose graph, so it is used offline only (docs/r
 """
 import numpy as np
 
+from .rotations import gram_schmidt_coordinates, matmul_rows, matmul_t_rows
 from .skeleton import IMU_MIRROR_PERM, MIRROR_PERM, PARENTS
 
 _M = np.array([-1.0, 1.0, 1.0], np.float32)
@@ -59,8 +60,7 @@ def _weight(trace, share):
     return share * np.clip((trace + 1.0) / 4.0, 0.0, 1.0)
 
 
-# The whole take is held as rows: (24, 3, 3, T), one long row per joint and matrix entry. numpy's stacked 3x3
-# products cost about 5x more than the same arithmetic on rows of a take's length.
+# The whole take is held as rows: (24, 3, 3, T), one long row per joint and matrix entry (rotations.matmul_rows).
 def _rows(pose):
     return np.ascontiguousarray(np.moveaxis(np.asarray(pose, np.float32), 0, -1))
 
@@ -69,10 +69,7 @@ def _global_rows(local):
     glob = np.empty_like(local)
     glob[0] = local[0]
     for j in range(1, len(PARENTS)):
-        gp, lj, out = glob[PARENTS[j]], local[j], glob[j]
-        np.multiply(gp[:, 0, None], lj[0][None], out=out)   # out[r, c] = sum_k gp[r, k] lj[k, c]
-        out += gp[:, 1, None] * lj[1][None]
-        out += gp[:, 2, None] * lj[2][None]
+        glob[j] = matmul_rows(glob[PARENTS[j]], local[j])
     return glob
 
 
@@ -80,24 +77,17 @@ def _local_rows(glob):
     local = np.empty_like(glob)
     local[0] = glob[0]
     for j in range(1, len(PARENTS)):
-        gp, gj, out = glob[PARENTS[j]], glob[j], local[j]
-        np.multiply(gp[0][:, None], gj[0][None], out=out)   # out[r, c] = sum_k gp[k, r] gj[k, c]
-        out += gp[1][:, None] * gj[1][None]
-        out += gp[2][:, None] * gj[2][None]
+        local[j] = matmul_t_rows(glob[PARENTS[j]], glob[j])
     return local
 
 
 def _gram_schmidt_rows(m):
     """(24, 3, 3, T) near-rotations -> rotations from their first two columns (rotations.gram_schmidt)."""
-    a1, a2 = m[:, :, 0], m[:, :, 1]   # (24, 3, T)
-    b1 = a1 / np.maximum(np.sqrt((a1 * a1).sum(axis=1, keepdims=True)), 1e-12)
-    a2 = a2 - (b1 * a2).sum(axis=1, keepdims=True) * b1
-    b2 = a2 / np.maximum(np.sqrt((a2 * a2).sum(axis=1, keepdims=True)), 1e-12)
+    columns = gram_schmidt_coordinates(m[:, 0, 0], m[:, 1, 0], m[:, 2, 0], m[:, 0, 1], m[:, 1, 1], m[:, 2, 1])
     out = np.empty_like(m)
-    out[:, :, 0], out[:, :, 1] = b1, b2
-    out[:, 0, 2] = b1[:, 1] * b2[:, 2] - b1[:, 2] * b2[:, 1]
-    out[:, 1, 2] = b1[:, 2] * b2[:, 0] - b1[:, 0] * b2[:, 2]
-    out[:, 2, 2] = b1[:, 0] * b2[:, 1] - b1[:, 1] * b2[:, 0]
+    for c, column in enumerate(columns):
+        for r, coordinate in enumerate(column):
+            out[:, r, c] = coordinate
     return out
 
 

@@ -136,18 +136,39 @@ def _columns_to_rotation_rows(a1, a2):
     """columns_to_rotation on (N, 3) inputs as coordinate rows x, y, z of length N."""
     x1, y1, z1 = np.moveaxis(a1.reshape(-1, 3), -1, 0)
     x2, y2, z2 = np.moveaxis(a2.reshape(-1, 3), -1, 0)
+    (x1, y1, z1), (x2, y2, z2), (x3, y3, z3) = gram_schmidt_coordinates(x1, y1, z1, x2, y2, z2)
+    out = np.empty(a1.shape[:-1] + (3, 3), np.result_type(a1, a2))
+    flat = out.reshape(-1, 9)   # row-major: entry 3 r + c is column c's coordinate r
+    flat[:, 0], flat[:, 3], flat[:, 6] = x1, y1, z1
+    flat[:, 1], flat[:, 4], flat[:, 7] = x2, y2, z2
+    flat[:, 2], flat[:, 5], flat[:, 8] = x3, y3, z3
+    return out
+
+
+def gram_schmidt_coordinates(x1, y1, z1, x2, y2, z2):
+    """columns_to_rotation's arithmetic on arrays that each hold one coordinate of the two columns (any
+    shape, e.g. rows of a take's length) -> the three columns, each as its (x, y, z) arrays."""
     n1 = np.maximum(np.sqrt(x1 * x1 + y1 * y1 + z1 * z1), _EPS)
     x1, y1, z1 = x1 / n1, y1 / n1, z1 / n1
     d = x1 * x2 + y1 * y2 + z1 * z2
     x2, y2, z2 = x2 - d * x1, y2 - d * y1, z2 - d * z1
     n2 = np.maximum(np.sqrt(x2 * x2 + y2 * y2 + z2 * z2), _EPS)
     x2, y2, z2 = x2 / n2, y2 / n2, z2 / n2
-    out = np.empty(a1.shape[:-1] + (3, 3), np.result_type(a1, a2))
-    flat = out.reshape(-1, 9)   # row-major: entry 3 r + c is column c's coordinate r
-    flat[:, 0], flat[:, 3], flat[:, 6] = x1, y1, z1
-    flat[:, 1], flat[:, 4], flat[:, 7] = x2, y2, z2
-    flat[:, 2], flat[:, 5], flat[:, 8] = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2
-    return out
+    return (x1, y1, z1), (x2, y2, z2), (y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2)
+
+
+# Matrices with time as their last axis, (..., 3, 3, T): a take's products as nine long rows per matrix, which
+# cost a fraction of numpy's T stacked 3x3 products (sensor_anchor, mirror_mean).
+def matmul_rows(a, b):
+    """a b for (..., 3, 3, T) matrices."""
+    return (a[..., :, 0, None, :] * b[..., 0, None, :, :] + a[..., :, 1, None, :] * b[..., 1, None, :, :]
+            + a[..., :, 2, None, :] * b[..., 2, None, :, :])
+
+
+def matmul_t_rows(a, b):
+    """a^T b for (..., 3, 3, T) matrices."""
+    return (a[..., 0, :, None, :] * b[..., 0, None, :, :] + a[..., 1, :, None, :] * b[..., 1, None, :, :]
+            + a[..., 2, :, None, :] * b[..., 2, None, :, :])
 
 
 def sixd_to_matrix(d6):

@@ -28,7 +28,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import online_protocol as op
-from .rotations import axis_angle_to_matrix, matrix_to_axis_angle, rodrigues_entries
+from .rotations import axis_angle_to_matrix, matmul_rows, matmul_t_rows, matrix_to_axis_angle, rodrigues_entries
 from .skeleton import IMU_JOINTS, PARENTS
 
 DEFAULT_STRENGTH = 1.0
@@ -150,18 +150,6 @@ LONG = 256  # frames from which a single take is anchored with time as the last 
 LONG_DTYPE = np.float32  # its products: the take's pose is float32, and they cost half as much (6e-8 apart)
 
 
-def _mm(a, b):
-    """Products of (..., 3, 3, T) matrices, time last: nine long rows per matrix instead of T tiny products."""
-    return (a[..., :, 0, None, :] * b[..., 0, None, :, :] + a[..., :, 1, None, :] * b[..., 1, None, :, :]
-            + a[..., :, 2, None, :] * b[..., 2, None, :, :])
-
-
-def _mtm(a, b):
-    """a^T b for (..., 3, 3, T) matrices."""
-    return (a[..., 0, :, None, :] * b[..., 0, None, :, :] + a[..., 1, :, None, :] * b[..., 1, None, :, :]
-            + a[..., 2, :, None, :] * b[..., 2, None, :, :])
-
-
 def _anchor_long(pose, ori, strength, sigma):
     """anchor() of one take (T, 24, 3, 3) with the matrices' time as their last axis: the same arithmetic as
     _turns, smooth_over_time and axis_angle_to_matrix, on rows of T values (numpy's stacked 3x3 products
@@ -169,10 +157,10 @@ def _anchor_long(pose, ori, strength, sigma):
     rows = np.ascontiguousarray(np.moveaxis(pose[:, _CHAIN + _JOINTS], 0, -1), LONG_DTYPE)   # (C + K, 3, 3, T)
     glob = {0: rows[0]}
     for i, j in enumerate(_CHAIN[1:], 1):
-        glob[j] = _mm(glob[int(PARENTS[j])], rows[i])
+        glob[j] = matmul_rows(glob[int(PARENTS[j])], rows[i])
     own_local = rows[len(_CHAIN):]
-    own = _mm(np.stack([glob[p] for p in _PARENTS_OF]), own_local)
-    rel = _mtm(own, np.ascontiguousarray(np.moveaxis(np.asarray(ori)[:, _SENSORS], 0, -1), LONG_DTYPE))
+    own = matmul_rows(np.stack([glob[p] for p in _PARENTS_OF]), own_local)
+    rel = matmul_t_rows(own, np.ascontiguousarray(np.moveaxis(np.asarray(ori)[:, _SENSORS], 0, -1), LONG_DTYPE))
     rel = rel.astype(np.float64)   # the log's arctan2 and the exp's 1 - cos want the precision
     turn, wide = _log_closed(lambda i, j: rel[:, i, j])                                # (K, T, 3)
     if wide.any():
@@ -184,7 +172,7 @@ def _anchor_long(pose, ori, strength, sigma):
         for j, value in enumerate(row):
             turn_m[:, i, j] = value
     out = pose.copy()
-    out[:, _JOINTS] = np.moveaxis(_mm(own_local, turn_m), -1, 0)
+    out[:, _JOINTS] = np.moveaxis(matmul_rows(own_local, turn_m), -1, 0)
     return out
 
 

@@ -61,7 +61,7 @@ class Session:
         return d
 
 
-def _turns(rng, deg, n):
+def random_turns(rng, deg, n):
     """n rotations about random axes by exactly `deg` degrees."""
     axis = rng.normal(size=(n, 3))
     axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
@@ -104,8 +104,8 @@ def calibrated_take(local_rots, trans, fps, realism=None, seed=0, session=Sessio
     trans = np.asarray(trans, dtype=np.float64)
     realism = realism or Realism()
     rng = np.random.default_rng([int(seed), 1])
-    tpose = _turns(rng, session.tpose_deg, NUM_JOINTS)
-    hold_err = _turns(rng, session.hold_deg, len(session.held))
+    tpose = random_turns(rng, session.tpose_deg, NUM_JOINTS)
+    hold_err = random_turns(rng, session.hold_deg, len(session.held))
     r_gi = imu_world_to_model(rng.uniform(-np.pi, np.pi))
 
     rots, tr, (n_hold, n_tpose, n_move) = _session_motion(local_rots, trans, fps, tpose, session)

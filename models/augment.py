@@ -41,9 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaip_mocap.gaip_blender.errors import InputError
-from gaip_mocap.gaip_blender.fk import forward_kinematics, global_rotations
-from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, matrix_to_quat, quat_to_matrix, slerp
+from gaip_mocap.gaip_blender.fk import forward_kinematics
+from gaip_mocap.gaip_blender.rotations import matrix_to_quat, quat_to_matrix, slerp
 from gaip_mocap.gaip_blender.skeleton import IMU_JOINTS, NUM_JOINTS, REST_OFFSETS
+from gaip_mocap.mocap_data.calibration_synth import random_turns
 from gaip_mocap.mocap_data.imu_realism import Realism
 from gaip_mocap.mocap_data.imu_synth import synthesize_from_fk
 
@@ -135,18 +136,11 @@ class Augment:
         return out
 
 
-def _turns(gen, deg, n):
-    """n rotations about random axes by exactly `deg` degrees."""
-    axis = gen.normal(size=(n, 3))
-    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-    return axis_angle_to_matrix(axis * np.radians(deg))
-
-
 def calibration_residual(gen, tpose_deg, hold_deg):
     """(E (3,3), T (6,3,3)): the held sensor's alignment error and the sensor bones' world orientations in a
     T-pose whose every joint is off by tpose_deg (see the module docstring)."""
-    pose = _turns(gen, tpose_deg, NUM_JOINTS)
-    return _turns(gen, hold_deg, 1)[0], global_rotations(pose)[list(IMU_JOINTS)]
+    pose = random_turns(gen, tpose_deg, NUM_JOINTS)
+    return random_turns(gen, hold_deg, 1)[0], forward_kinematics(pose)[0][list(IMU_JOINTS)]
 
 
 def apply_calibration_residual(ori, acc, calib):

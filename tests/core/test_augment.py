@@ -186,7 +186,7 @@ def test_calibration_residual_is_what_the_synthesised_calibration_session_leaves
     from gaip_mocap.mocap_data import calibration_synth as cs
     from gaip_mocap.mocap_data.imu_realism import Realism
     from gaip_mocap.mocap_data.imu_synth import synthesize_from_fk
-    from gaip_mocap.models.augment import _turns, apply_calibration_residual, calibration_residual
+    from gaip_mocap.models.augment import apply_calibration_residual, calibration_residual
     s = synthetic_clip(240, np.random.default_rng(5))
     local, trans = s["pose"].astype(np.float64), s["trans"].astype(np.float64)
     session = cs.Session(tpose_deg=4.0, hold_deg=3.0)
@@ -194,13 +194,12 @@ def test_calibration_residual_is_what_the_synthesised_calibration_session_leaves
                                           session=session)
     assert report["uncorrected_mean_deg"] > 9 and report["mean_deg"] > 1   # mounted off, calibrated imperfectly
     rng = np.random.default_rng([3, 1])          # the session's own draws, in its order
-    tpose = _turns(rng, session.tpose_deg, 24)
-    hold = _turns(rng, session.hold_deg, 1)[0]
-    from gaip_mocap.gaip_blender.fk import global_rotations
+    tpose = cs.random_turns(rng, session.tpose_deg, 24)
+    hold = cs.random_turns(rng, session.hold_deg, 1)[0]
     from gaip_mocap.gaip_blender.skeleton import IMU_JOINTS
     glob, pos = forward_kinematics(local, trans)
     clean_ori, clean_acc = synthesize_from_fk(glob, pos, 60.0)
-    want_ori, want_acc = apply_calibration_residual(clean_ori, clean_acc, (hold, global_rotations(tpose)[list(IMU_JOINTS)]))
+    want_ori, want_acc = apply_calibration_residual(clean_ori, clean_acc, (hold, forward_kinematics(tpose)[0][list(IMU_JOINTS)]))
     assert np.degrees(geodesic_angle(ori, want_ori)).max() < 0.05
     assert np.abs(acc - want_acc)[5:-5].max() < 0.05 * np.abs(clean_acc).max()
     # and the drawn residual has the session's size: a turn of exactly hold_deg, bones off by the chain's sum

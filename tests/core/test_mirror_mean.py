@@ -4,7 +4,7 @@ import pytest
 
 from gaip_mocap.gaip_blender import mirror_mean as mm
 from gaip_mocap.gaip_blender.engine import Engine
-from gaip_mocap.gaip_blender.fk import forward_kinematics, global_rotations, global_to_local
+from gaip_mocap.gaip_blender.fk import forward_kinematics, global_to_local
 from gaip_mocap.gaip_blender.rotations import axis_angle_to_matrix, geodesic_angle
 from gaip_mocap.mocap_data.corpus import clip_arrays, mirror_clip
 from onnx_fixture import tiny_model, tiny_pair  # noqa: F401 (fixtures)
@@ -15,11 +15,17 @@ def _pose(num, seed=0, spread=0.5):
     return axis_angle_to_matrix(rng.normal(0.0, spread, (num, 24, 3))).astype(np.float32)
 
 
-def test_global_rotations_match_numpy_forward_kinematics():
+def global_rotations(pose):
+    return forward_kinematics(pose)[0]
+
+
+def test_the_row_tree_walks_match_numpy_forward_kinematics():
     pose = _pose(7)
     glob, _ = forward_kinematics(pose)
-    assert np.abs(global_rotations(pose) - glob).max() < 1e-5
-    assert global_rotations(pose.astype(np.float64)).dtype == np.float64
+    rows = mm._global_rows(mm._rows(pose))
+    assert np.abs(np.moveaxis(rows, -1, 0) - glob).max() < 1e-5
+    assert np.abs(np.moveaxis(mm._local_rows(rows), -1, 0) - pose).max() < 1e-5
+    assert np.abs(np.moveaxis(mm._gram_schmidt_rows(rows), -1, 0) - glob).max() < 1e-5
 
 
 def test_mirrored_pose_is_the_mirror_image_of_the_joints():
